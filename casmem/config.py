@@ -1,0 +1,264 @@
+"""YAML configs: one schema table gives defaults, validation and the commented default.
+
+Configs are in physical units (DESIGN.md section 6). `load_config` returns a
+fully resolved nested dict or raises ConfigError naming the key, the value and
+the allowed range, before any solve.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import re
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """An invalid config: the message names the key, the value and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Key:
+    kind: type                  # float, int, str, bool
+    default: Any
+    lo: Optional[float] = None  # inclusive bounds unless open_lo/open_hi
+    hi: Optional[float] = None
+    open_lo: bool = False
+    open_hi: bool = False
+    choices: Optional[tuple] = None
+    doc: str = ""
+    nullable: bool = False
+
+    def allowed(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(map(str, self.choices))
+        if self.kind in (int, float):
+            lo = "-inf" if self.lo is None else f"{self.lo:g}"
+            hi = "inf" if self.hi is None else f"{self.hi:g}"
+            return ("(" if self.open_lo else "[") + f"{lo}, {hi}" + (")" if self.open_hi else "]")
+        if self.kind is bool:
+            return "true or false"
+        return "a string"
+
+
+# key -> spec.  Sections are the first path component.
+SCHEMA: dict[str, Key] = {
+    "name": Key(str, "casmem scene", doc="free text, used in plot titles"),
+    "membrane.bending_rigidity": Key(float, 320.0, 0.0, 1e5, open_lo=True, doc="k of the bare membrane (pN nm; twice the usual kappa)"),
+    "membrane.tension": Key(float, 0.02, 0.0, 10.0, doc="edge tension lambda0 (pN/nm)"),
+    "membrane.pressure": Key(float, 0.0, -1.0, 1.0, doc="pressure p (pN/nm^2); p > 0 pushes along +n, into the bud"),
+    "membrane.patch_radius": Key(float, 400.0, 0.0, 1e4, open_lo=True, doc="flat radius of the patch (nm); alpha_max = R^2 / (2 R0^2)"),
+    "membrane.temperature": Key(float, None, 0.0, 1000.0, open_lo=True, nullable=True, doc="K; null: kBT = 4.114 pN nm"),
+    "coat.area": Key(float, 10000.0, 0.0, None, doc="coat area (nm^2 of material area)"),
+    "coat.spontaneous_curvature": Key(float, 0.02, -0.5, 0.5, doc="C0 (1/nm)"),
+    "coat.bending_rigidity": Key(float, None, 0.0, 1e5, open_lo=True, nullable=True, doc="k of the coat (pN nm); null: same as the membrane"),
+    "coat.edge_sharpness": Key(float, 20.0, 0.1, 1000.0, doc="gamma of the tanh switch (per unit alpha = a / (2 pi R0^2))"),
+    "load.type": Key(str, None, choices=("tip_pull", "coat_pull", "collar_pinch"), nullable=True, doc="null: no load"),
+    "load.control": Key(str, "displacement", choices=("displacement", "tip_depth", "tip_curvature"), doc="what load.value prescribes"),
+    "load.value": Key(float, 0.0, doc="nm for displacement/tip_depth, 1/nm for tip_curvature"),
+    "load.band_start": Key(float, None, 0.0, None, nullable=True, doc="collar band start (nm^2 material area); null: the coat edge"),
+    "load.band_width": Key(float, 2000.0, 0.0, None, open_lo=True, doc="collar band width (nm^2 material area)"),
+    "scan.parameter": Key(str, None, nullable=True, doc="numeric key to scan, e.g. coat.area; null: a single solve"),
+    "scan.start": Key(float, None, nullable=True, doc="first value (both ends included)"),
+    "scan.stop": Key(float, None, nullable=True, doc="last value"),
+    "scan.steps": Key(int, 50, 1, 100000, doc="number of solutions from start to stop, both included"),
+    "scan.spacing": Key(str, "linear", choices=("linear", "log"), doc="grid spacing"),
+    "scan.stop_when.neck_radius_below": Key(float, None, 0.0, None, open_lo=True, nullable=True, doc="stop when the neck radius (nm) falls below this"),
+    "scan.trace": Key(bool, False, doc="trace whole branches through folds (issue 6; not yet available)"),
+    "mesh.intervals": Key(int, 120, 8, 20000, doc="material intervals N"),
+    "mesh.degree": Key(int, 4, 1, 8, doc="Radau collocation degree"),
+    "mesh.edge_cluster": Key(float, 12.0, 0.0, 1000.0, doc="node clustering at the coat edge (0: none)"),
+    "mesh.adapt": Key(bool, True, doc="place nodes in the arc length of the previous solution (resolves closing necks)"),
+    "solver.tol": Key(float, 1e-10, 0.0, 1e-3, open_lo=True, doc="IPOPT tol"),
+    "solver.max_iter": Key(int, 60, 1, 100000, doc="IPOPT max_iter per solve; a warm-started step that needs more is better halved"),
+    "solver.max_halvings": Key(int, 6, 0, 30, doc="step halvings before a step is recorded as failed"),
+    "solver.jump_threshold": Key(float, 0.05, 0.0, None, open_lo=True, doc="relative change in tip curvature/height that triggers the fold test"),
+    "output.dir": Key(str, None, nullable=True, doc="null: results/<name>"),
+}
+
+SECTIONS = ("membrane", "coat", "load", "scan", "mesh", "solver", "output")
+SCANNABLE = tuple(k for k, v in SCHEMA.items()
+                  if v.kind is float and not k.startswith(("scan.", "solver.", "mesh.")))
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and not (key == "scan.stop_when" and False):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _nest(flat: dict) -> dict:
+    out: dict = {}
+    for key, v in flat.items():
+        parts = key.split(".")
+        node = out
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = v
+    return out
+
+
+def get(cfg: dict, key: str):
+    node = cfg
+    for p in key.split("."):
+        node = node[p]
+    return node
+
+
+def _coerce(key: str, spec: Key, value):
+    if value is None:
+        if spec.nullable or spec.default is None:
+            return None
+        raise ConfigError(f"{key}: null is not allowed; expected {spec.kind.__name__} in {spec.allowed()}")
+    if spec.kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key}: expected a number, got {value!r} ({type(value).__name__})")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{key}: {value!r} is not finite")
+    elif spec.kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            else:
+                raise ConfigError(f"{key}: expected an integer, got {value!r}")
+    elif spec.kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+    elif spec.kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+    if spec.choices and value not in spec.choices:
+        raise ConfigError(f"{key}: {value!r} is not allowed; use {spec.allowed()}")
+    if spec.kind in (int, float):
+        lo_bad = spec.lo is not None and (value < spec.lo or (spec.open_lo and value == spec.lo))
+        hi_bad = spec.hi is not None and (value > spec.hi or (spec.open_hi and value == spec.hi))
+        if lo_bad or hi_bad:
+            raise ConfigError(f"{key}: {value!r} is out of range; allowed {spec.allowed()}")
+    return value
+
+
+def resolve(raw: Optional[dict], overrides: Optional[dict] = None) -> dict:
+    """Validate a raw config dict (+ dotted overrides) and return the resolved nested dict."""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"config: expected a mapping at the top level, got {type(raw).__name__}")
+    for sec, v in raw.items():
+        if sec != "name" and sec not in SECTIONS:
+            raise ConfigError(f"{sec}: unknown section; known: name, " + ", ".join(SECTIONS))
+        if sec in SECTIONS and v is not None and not isinstance(v, dict):
+            raise ConfigError(f"{sec}: expected a mapping, got {v!r}")
+    flat = _flatten({k: (v if v is not None else {}) for k, v in raw.items()})
+    for key, v in (overrides or {}).items():
+        flat[key] = v
+    unknown = [k for k in flat if k not in SCHEMA]
+    if unknown:
+        k = unknown[0]
+        close = [s for s in SCHEMA if s.split(".")[-1] == k.split(".")[-1]]
+        hint = f"; did you mean {close[0]}?" if close else ""
+        raise ConfigError(f"{k}: unknown key{hint}")
+    res = {}
+    for key, spec in SCHEMA.items():
+        res[key] = _coerce(key, spec, flat.get(key, copy.deepcopy(spec.default)))
+    _cross_check(res)
+    return _nest(res)
+
+
+def _cross_check(c: dict) -> None:
+    patch_area = math.pi * c["membrane.patch_radius"] ** 2
+    if c["coat.area"] >= patch_area:
+        raise ConfigError(f"coat.area: {c['coat.area']:g} nm^2 is not smaller than the patch area "
+                          f"pi R^2 = {patch_area:.6g} nm^2 (membrane.patch_radius = {c['membrane.patch_radius']:g})")
+    par = c["scan.parameter"]
+    if par is not None:
+        if par not in SCANNABLE:
+            raise ConfigError(f"scan.parameter: {par!r} cannot be scanned; use one of " + ", ".join(SCANNABLE))
+        for end in ("scan.start", "scan.stop"):
+            if c[end] is None:
+                raise ConfigError(f"{end}: required when scan.parameter is set")
+            _coerce(par, SCHEMA[par], c[end])  # each end must be a valid value of the scanned key
+        if c["scan.spacing"] == "log" and (c["scan.start"] <= 0 or c["scan.stop"] <= 0):
+            raise ConfigError("scan.spacing: log needs scan.start and scan.stop > 0")
+        if par == "coat.area":
+            top = max(c["scan.start"], c["scan.stop"])
+            if top >= patch_area:
+                raise ConfigError(f"scan.stop: coat.area {top:g} nm^2 reaches the patch area {patch_area:.6g} nm^2")
+        if par == "membrane.patch_radius":
+            low = min(c["scan.start"], c["scan.stop"])
+            if c["coat.area"] >= math.pi * low ** 2:
+                raise ConfigError(f"scan.start: patch_radius {low:g} nm leaves no room for coat.area {c['coat.area']:g} nm^2")
+        if par.startswith("load.") and c["load.type"] is None:
+            raise ConfigError(f"scan.parameter: {par} needs a load (load.type)")
+    if c["load.type"] is None:
+        return
+    if c["load.type"] == "collar_pinch":
+        start = c["load.band_start"] if c["load.band_start"] is not None else c["coat.area"]
+        if start + c["load.band_width"] >= patch_area:
+            raise ConfigError(f"load.band_width: the collar band [{start:g}, {start + c['load.band_width']:g}] nm^2 "
+                              f"does not fit in the patch ({patch_area:.6g} nm^2)")
+    if c["load.type"] in ("coat_pull",) and c["coat.area"] <= 0 and par != "coat.area":
+        raise ConfigError("load.type: coat_pull needs coat.area > 0")
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """'key=value' from the command line; the value is parsed as YAML."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected key=value, e.g. membrane.tension=0.02")
+    key, val = text.split("=", 1)
+    key = key.strip()
+    try:
+        value = yaml.safe_load(val)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{key}: cannot parse {val!r}: {exc}") from None
+    return key, value
+
+
+def load_config(path, overrides: Optional[list[str]] = None) -> dict:
+    try:
+        with open(path) as f:
+            raw = yaml.safe_load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    ov = dict(parse_override(t) for t in (overrides or []))
+    return resolve(raw, ov)
+
+
+def slug(name: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-") or "run"
+
+
+def default_yaml() -> str:
+    """The commented default config (`casmem config`)."""
+    lines = ["# casmem config: physical units; every key is optional and shown with its default.",
+             "# Energy convention: W = k (H - C)^2, k twice the usual kappa.", ""]
+    current = None
+    for key, spec in SCHEMA.items():
+        parts = key.split(".")
+        if len(parts) == 1:
+            lines.append(f"{key}: {yaml.safe_dump(spec.default).strip().removesuffix('...').strip()}   # {spec.doc}")
+            continue
+        sec = parts[0]
+        if sec != current:
+            lines.append(f"{sec}:")
+            current = sec
+            sub = None
+        indent = "  "
+        if len(parts) == 3:
+            if sub != parts[1]:
+                lines.append(f"  {parts[1]}:")
+                sub = parts[1]
+            indent = "    "
+        val = "null" if spec.default is None else yaml.safe_dump(spec.default).strip().removesuffix("...").strip()
+        rng = f" allowed {spec.allowed()}" if spec.kind is not str or spec.choices else ""
+        lines.append(f"{indent}{parts[-1]}: {val}   # {spec.doc};{rng}")
+    return "\n".join(lines) + "\n"

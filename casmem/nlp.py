@@ -1,0 +1,439 @@
+"""The discretized meridian as a direct-collocation NLP, built once per structure.
+
+Independent variable: arc length s (regular at the pole: x ~ s, psi ~ H(0) s).
+Each material interval i carries the fixed area dalpha_i = alpha_{i+1} - alpha_i
+(a parameter) and a free arc length ds_i. On it, x, y, psi are Radau collocation
+polynomials of degree d; the curvature psi' is the derivative of the psi
+polynomial (so it needs no variables), and the material area at the collocation
+points follows from alpha' = x by the collocation integration matrix:
+    alpha_ij = alpha_i + ds_i sum_k A_jk x_ik.
+The local area constraint of interval i is its last row, ds_i sum_k w_k x_ik = dalpha_i.
+Its multiplier is the costate of alpha at the end of the interval, which is the
+membrane tension lambda~(alpha_{i+1}) (the Hamiltonian of the arc-length problem
+vanishes, which makes lambda(edge) = lambda0 + k H_edge^2, the natural edge condition).
+
+Cost, in units of 2 pi k0 with lengths in R0:
+    E* = sum_i ds_i sum_j w_j k~(h - c)^2 x  +  lam0 (alpha_max - x_edge^2 / 2)  [+ p~ V/(2 pi)]
+No quadrature point sits on the pole, so sin(psi)/x is only evaluated at x > 0.
+
+Parameters (all numeric inputs, so continuation only re-solves):
+    alpha nodes (N+1), alpha0, gamma, c0, lam0 [, k_ratio] [, pressure] [, load target, band].
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import time
+from typing import Optional
+
+import casadi as ca
+import numpy as np
+
+from .collocation import radau, lagrange_eval
+from .physics import coat_switch, band_switch, Dimensionless
+
+LOAD_TYPES = ("tip_pull", "coat_pull", "collar_pinch")
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What decides the NLP's sparsity: rebuilt only when this changes."""
+    intervals: int
+    degree: int = 3
+    pressure: bool = False
+    rigidity: bool = False
+    load: Optional[str] = None   # one of LOAD_TYPES
+
+
+# IPOPT return statuses -> (casmem status, message telling what to try)
+_STATUS = {
+    "Solve_Succeeded": ("ok", "converged"),
+    "Solved_To_Acceptable_Level": ("acceptable", "converged to the acceptable tolerance only; refine the step or the mesh"),
+    "Maximum_Iterations_Exceeded": ("failed", "IPOPT hit max_iter; take a smaller continuation step or raise solver.max_iter"),
+    "Restoration_Failed": ("failed", "IPOPT restoration failed; take a smaller continuation step or start from a nearer solution"),
+    "Infeasible_Problem_Detected": ("failed", "constraints look infeasible; check the load target or the coat/patch sizes"),
+    "Search_Direction_Becomes_Too_Small": ("acceptable", "search direction too small near the solution; loosen solver.tol"),
+    "Error_In_Step_Computation": ("failed", "singular KKT system; a fold or a degenerate shape is near: smaller step"),
+    "Invalid_Number_Detected": ("failed", "NaN/Inf in the model (e.g. the meridian crossed the axis); smaller step"),
+    "Maximum_CpuTime_Exceeded": ("failed", "IPOPT time limit; raise solver.max_cpu_time"),
+    "User_Requested_Stop": ("failed", "interrupted"),
+}
+
+
+def ipopt_status(return_status: str):
+    return _STATUS.get(return_status, ("failed", f"IPOPT returned {return_status}; take a smaller step"))
+
+
+@dataclass(frozen=True)
+class Solution:
+    """One equilibrium, in dimensionless units (lengths R0, energies 2 pi k0)."""
+    status: str                 # ok | acceptable | failed
+    message: str
+    ipopt_status: str
+    iterations: int
+    seconds: float
+    # meridian at the pole and every collocation point (interval ends included)
+    s: np.ndarray
+    alpha: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    psi: np.ndarray
+    h: np.ndarray               # mean curvature h = H R0 (at the pole: psi'(0))
+    c: np.ndarray               # spontaneous curvature at the same points
+    k: np.ndarray               # rigidity k/k0 at the same points
+    alpha_nodes: np.ndarray     # material nodes (N+1)
+    tension: np.ndarray         # lambda~ at alpha_nodes[1:], from the area multipliers
+    energies: dict              # helfrich, bending_H2, tension, pressure, total (dimensionless)
+    tip_curvature: float
+    tip_height: float
+    edge_radius: float
+    load_multiplier: Optional[float]
+    load_displacement: Optional[float]
+    kkt_residual: float
+    degree: int
+    # raw NLP data for warm starts
+    w: np.ndarray = field(repr=False)
+    lam_g: np.ndarray = field(repr=False)
+    lam_x: np.ndarray = field(repr=False)
+
+    @property
+    def converged(self) -> bool:
+        return self.status in ("ok", "acceptable")
+
+    def neck_radius(self) -> Optional[float]:
+        """Radius where the meridian, having turned back (psi > pi/2), turns out again.
+
+        The minimum of x after psi first exceeds pi/2, refined on the collocation
+        polynomials; None when psi never exceeds pi/2 (an open U-shaped bud).
+        """
+        back = np.nonzero(self.psi > np.pi / 2)[0]
+        if back.size == 0:
+            return None
+        d = self.degree
+        xs = self.x
+        i_min = back[0] + int(np.argmin(xs[back[0]:]))
+        tau = radau(d)[0]
+        best = xs[i_min]
+        # intervals touching point i_min (point index 1 + i*d + j, j = 0..d-1)
+        n_int = (xs.size - 1) // d
+        for i in {(i_min - 1) // d, i_min // d}:
+            if not 0 <= i < n_int:
+                continue
+            vals = xs[i * d: i * d + d + 1]  # start point, then d collocation points
+            t = np.linspace(0.0, 1.0, 101)
+            best = min(best, float(lagrange_eval(tau, vals[None, :], t).min()))
+        return float(best)
+
+
+class Problem:
+    """The NLP of one structure: build once, solve many times."""
+
+    def __init__(self, structure: Structure, ipopt_options: Optional[dict] = None):
+        self.structure = st = structure
+        N, d = st.intervals, st.degree
+        tau, D, Dfull, A, wq = radau(d)
+        self.tau = tau
+        self._Dfull = Dfull
+
+        # ---- parameters -------------------------------------------------------
+        pnames = [("alpha_nodes", N + 1), ("alpha0", 1), ("gamma", 1), ("c0", 1), ("lam0", 1)]
+        if st.rigidity:
+            pnames.append(("k_ratio", 1))
+        if st.pressure:
+            pnames.append(("pressure", 1))
+        if st.load is not None:
+            pnames += [("load_target", 1), ("band_start", 1), ("band_stop", 1)]
+        self.param_slices = {}
+        off = 0
+        for name, n in pnames:
+            self.param_slices[name] = slice(off, off + n)
+            off += n
+        P = ca.MX.sym("P", off)
+        self._np = off
+
+        def par(name):
+            sl = self.param_slices[name]
+            return P[sl.start:sl.stop] if sl.stop - sl.start > 1 else P[sl.start]
+
+        # ---- variables --------------------------------------------------------
+        nv = 1 + N + 3 * N * d
+        V = ca.MX.sym("V", nv)
+        self._nv = nv
+        self.var_slices = {"y_pole": slice(0, 1), "ds": slice(1, 1 + N)}
+        o = 1 + N
+        for name in ("x", "y", "psi"):
+            self.var_slices[name] = slice(o, o + N * d)
+            o += N * d
+        y0 = V[0]
+        DS = V[1:1 + N]
+        X = ca.reshape(V[self.var_slices["x"]], N, d)
+        Y = ca.reshape(V[self.var_slices["y"]], N, d)
+        PSI = ca.reshape(V[self.var_slices["psi"]], N, d)
+
+        # interval start values: the pole, then the previous interval's end
+        x_start = ca.vertcat(0.0, X[:N - 1, d - 1])
+        y_start = ca.vertcat(y0, Y[:N - 1, d - 1])
+        p_start = ca.vertcat(0.0, PSI[:N - 1, d - 1])
+        Xf = ca.horzcat(x_start, X)
+        Yf = ca.horzcat(y_start, Y)
+        Pf = ca.horzcat(p_start, PSI)
+        DSm = ca.repmat(DS, 1, d)
+
+        an = par("alpha_nodes")
+        a_lo = an[:N]
+        dalpha = an[1:] - an[:N]
+        ALPHA = ca.repmat(a_lo, 1, d) + DSm * ca.mtimes(X, ca.DM(A.T))
+        dpsi = ca.mtimes(Pf, ca.DM(D.T)) / DSm
+        H = 0.5 * (dpsi + ca.sin(PSI) / X)
+        S = coat_switch(ALPHA, par("alpha0"), par("gamma"))
+        C = par("c0") * S
+        K = 1.0 + (par("k_ratio") - 1.0) * S if st.rigidity else 1.0
+        Wq = ca.DM(wq)
+
+        def integral(f):        # int f ds over the patch
+            return ca.sum1(DS * ca.mtimes(f, Wq))
+
+        helfrich = integral(K * (H - C) ** 2 * X)
+        bending_h2 = integral(K * H ** 2 * X)
+        x_edge = X[N - 1, d - 1]
+        alpha_max = an[N]
+        tension = par("lam0") * (alpha_max - 0.5 * x_edge ** 2)
+        volume = integral(0.5 * X ** 2 * ca.sin(PSI))     # V / (2 pi R0^3)
+        pressure = par("pressure") * volume if st.pressure else ca.MX(0)
+        cost = helfrich + tension + pressure
+
+        # ---- constraints (labelled registry) -----------------------------------
+        blocks = [
+            ("collocation_x", ca.vec(ca.mtimes(Xf, ca.DM(D.T)) - DSm * ca.cos(PSI))),
+            ("collocation_y", ca.vec(ca.mtimes(Yf, ca.DM(D.T)) - DSm * ca.sin(PSI))),
+            ("area", DS * ca.mtimes(X, Wq) - dalpha),
+        ]
+        load_disp = None
+        if st.load is not None:
+            load_disp = self._load_displacement(st.load, y0, X, Y, DS, ALPHA, S, Wq, par)
+            blocks.append(("load", load_disp - par("load_target")))
+        self.constraint_slices = {}
+        off = 0
+        for name, g in blocks:
+            self.constraint_slices[name] = slice(off, off + g.numel())
+            off += g.numel()
+        g_all = ca.vertcat(*[g for _, g in blocks])
+        self._ng = off
+
+        opts = {
+            "ipopt.tol": 1e-10,
+            "ipopt.acceptable_tol": 1e-7,
+            "ipopt.max_iter": 300,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.linear_solver": "mumps",
+            # MUMPS' own scaling makes its pivoting blow up (INFO -9, 20+ s per
+            # factorization) on the saddle-point KKT of the flat start; off is fast.
+            "ipopt.mumps_scaling": 0,
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.warm_start_bound_push": 1e-9,
+            "ipopt.warm_start_mult_bound_push": 1e-9,
+            "ipopt.mu_init": 1e-6,
+            "print_time": False,
+        }
+        if ipopt_options:
+            opts.update({("ipopt." + k if not k.startswith("ipopt.") else k): v
+                         for k, v in ipopt_options.items()})
+        t0 = time.perf_counter()
+        self.solver = ca.nlpsol("casmem", "ipopt", {"x": V, "p": P, "f": cost, "g": g_all}, opts)
+        # diagnostics: one Function for everything reported from a solution
+        tip_h = ca.mtimes(Pf[0, :], ca.DM(Dfull[0, :]))[0] / DS[0]
+        outs = [ALPHA, H, C, ca.MX(K) if not st.rigidity else K, helfrich, bending_h2, tension,
+                pressure, volume, tip_h]
+        outs.append(load_disp if load_disp is not None else ca.MX(np.nan))
+        self._diag = ca.Function("diag", [V, P], outs)
+        self.build_seconds = time.perf_counter() - t0
+
+        # bounds: the edge values are fixed (psi = y = 0 at the edge), and arc
+        # lengths stay positive: with ds < 0 the quadrature of the (positive)
+        # bending energy turns negative and IPOPT can run off to E -> -inf.
+        lbx = -np.inf * np.ones(nv)
+        ubx = np.inf * np.ones(nv)
+        lbx[self.var_slices["ds"]] = 0.0
+        for name in ("y", "psi"):
+            i_edge = self.var_slices[name].start + (N - 1) + (d - 1) * N
+            lbx[i_edge] = ubx[i_edge] = 0.0
+        self._lbx, self._ubx = lbx, ubx
+
+    # ------------------------------------------------------------------------
+    @staticmethod
+    def _load_displacement(kind, y0, X, Y, DS, ALPHA, S, Wq, par):
+        """The generalized displacement conjugate to each dead load (DESIGN.md 3)."""
+        if kind == "tip_pull":
+            return y0
+        def mean(weight, f):
+            num = ca.sum1(DS * ca.mtimes(weight * X * f, Wq))
+            den = ca.sum1(DS * ca.mtimes(weight * X, Wq))
+            return num / den
+        if kind == "coat_pull":
+            return mean(S, Y)
+        if kind == "collar_pinch":
+            B = band_switch(ALPHA, par("band_start"), par("band_stop"), par("gamma"))
+            return mean(B, X)
+        raise ValueError(kind)
+
+    @property
+    def n_variables(self) -> int:
+        return self._nv
+
+    @property
+    def n_constraints(self) -> int:
+        return self._ng
+
+    def parameters(self, dim: Dimensionless, alpha_nodes: np.ndarray,
+                   load_target: float = 0.0, band=(0.0, 0.0)) -> np.ndarray:
+        p = np.zeros(self._np)
+        ps = self.param_slices
+        p[ps["alpha_nodes"]] = alpha_nodes
+        p[ps["alpha0"]] = dim.alpha0
+        p[ps["gamma"]] = dim.gamma
+        p[ps["c0"]] = dim.c0
+        p[ps["lam0"]] = dim.lam0
+        if "k_ratio" in ps:
+            p[ps["k_ratio"]] = dim.k_ratio
+        elif dim.k_ratio != 1.0:
+            raise ValueError("this NLP was built for a uniform rigidity")
+        if "pressure" in ps:
+            p[ps["pressure"]] = dim.pressure
+        elif dim.pressure != 0.0:
+            raise ValueError("this NLP was built without a pressure term")
+        if "load_target" in ps:
+            p[ps["load_target"]] = load_target
+            p[ps["band_start"]], p[ps["band_stop"]] = band
+        return p
+
+    def flat_guess(self, alpha_nodes: np.ndarray) -> np.ndarray:
+        """The flat disk on the material mesh: x = s = sqrt(2 alpha)."""
+        N, d = self.structure.intervals, self.structure.degree
+        rho = np.sqrt(2.0 * alpha_nodes)
+        ds = np.diff(rho)
+        xs = rho[:-1, None] + ds[:, None] * self.tau[None, 1:]
+        v = np.zeros(self._nv)
+        v[self.var_slices["ds"]] = ds
+        v[self.var_slices["x"]] = xs.ravel(order="F")
+        return v
+
+    def s_of_alpha(self, sol: "Solution"):
+        """Arc length as a function of material area on a solution, extended flat beyond its edge."""
+        a_prev, s_prev = sol.alpha, sol.s
+        a_e, s_e, x_e = a_prev[-1], s_prev[-1], sol.x[-1]
+
+        def f(a):
+            a = np.asarray(a, dtype=float)
+            out = np.interp(a, a_prev, s_prev)
+            beyond = a > a_e
+            out[beyond] = s_e + np.sqrt(x_e ** 2 + 2.0 * (a[beyond] - a_e)) - x_e
+            return out
+        return f
+
+    def transfer(self, sol: "Solution", nodes: np.ndarray):
+        """Warm start on new material nodes: resample the previous curve in arc length.
+
+        Collocation multipliers are w_j times the costates, so lam_ij / w_j is
+        interpolated in s; the area multipliers (the tension field) in alpha.
+        """
+        from scipy.interpolate import CubicSpline
+        N, d = self.structure.intervals, self.structure.degree
+        wq = radau(d)[4]
+        s_new = self.s_of_alpha(sol)(nodes)
+        ds = np.diff(s_new)
+        S = s_new[:-1, None] + ds[:, None] * self.tau[None, 1:]
+        s_e = sol.s[-1]
+        inside = S <= s_e
+        def resample(vals, beyond):
+            out = CubicSpline(sol.s, vals)(np.minimum(S, s_e))
+            return np.where(inside, out, beyond)
+        X = resample(sol.x, sol.x[-1] + (S - s_e))
+        Y = resample(sol.y, 0.0)
+        PS = resample(sol.psi, 0.0)
+        w0 = np.empty(self._nv)
+        w0[0] = sol.w[0]
+        vs = self.var_slices
+        w0[vs["ds"]] = ds
+        w0[vs["x"]] = X.ravel(order="F")
+        w0[vs["y"]] = Y.ravel(order="F")
+        w0[vs["psi"]] = PS.ravel(order="F")
+        lam = np.zeros(self._ng)
+        S_old = sol.s[1:].reshape(N, d)       # rows: intervals, cols: points
+        for name in ("collocation_x", "collocation_y"):
+            sl = self.constraint_slices[name]
+            costate = sol.lam_g[sl].reshape(N, d, order="F") / wq[None, :]
+            new = np.interp(S.ravel(), S_old.ravel(), costate.ravel()).reshape(N, d)
+            lam[sl] = (new * wq[None, :]).ravel(order="F")
+        sl = self.constraint_slices["area"]
+        lam[sl] = np.interp(nodes[1:], sol.alpha_nodes[1:], sol.lam_g[sl])
+        if "load" in self.constraint_slices:
+            sl = self.constraint_slices["load"]
+            lam[sl] = sol.lam_g[sl]
+        return w0, lam, sol.lam_x.copy()
+
+    def solve(self, p: np.ndarray, w0: np.ndarray, lam_g0=None, lam_x0=None,
+              dim: Optional[Dimensionless] = None) -> Solution:
+        kw = dict(x0=w0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=0.0, ubg=0.0)
+        if lam_g0 is not None:
+            kw["lam_g0"] = lam_g0
+        if lam_x0 is not None:
+            kw["lam_x0"] = lam_x0
+        t0 = time.perf_counter()
+        try:
+            res = self.solver(**kw)
+            stats = self.solver.stats()
+            rs = stats.get("return_status", "unknown")
+            iters = int(stats.get("iter_count", -1))
+            it = stats.get("iterations", {})
+            kkt = max(it["inf_pr"][-1], it["inf_du"][-1]) if it.get("inf_pr") else float("nan")
+        except RuntimeError as exc:  # CasADi raises on NaN in user functions etc.
+            res, rs, iters, kkt = None, f"exception: {exc}", -1, float("nan")
+        secs = time.perf_counter() - t0
+        if res is None:
+            return self._failed_solution(rs, secs, w0, p)
+        status, message = ipopt_status(rs)
+        w = np.array(res["x"]).ravel()
+        if not np.all(np.isfinite(w)):
+            status, message = "failed", "non-finite solution; take a smaller step"
+        return self._solution(w, np.array(res["lam_g"]).ravel(), np.array(res["lam_x"]).ravel(),
+                              p, status, message, rs, iters, secs, kkt)
+
+    def _failed_solution(self, rs, secs, w0, p):
+        return self._solution(w0, np.zeros(self._ng), np.zeros(self._nv), p, "failed",
+                              f"{rs}; take a smaller continuation step", rs, -1, secs, float("nan"))
+
+    def _solution(self, w, lam_g, lam_x, p, status, message, rs, iters, secs, kkt) -> Solution:
+        st = self.structure
+        N, d = st.intervals, st.degree
+        out = self._diag(w, p)
+        ALPHA, H, C, K = (np.array(o) for o in out[:4])
+        helf, bh2, ten, pres, vol, tip_h, load_disp = (float(o) for o in out[4:])
+        vs = self.var_slices
+        ds = w[vs["ds"]]
+        X = w[vs["x"]].reshape(N, d, order="F")
+        Y = w[vs["y"]].reshape(N, d, order="F")
+        PS = w[vs["psi"]].reshape(N, d, order="F")
+        s_nodes = np.concatenate([[0.0], np.cumsum(ds)])
+        S = s_nodes[:-1, None] + ds[:, None] * self.tau[None, 1:]
+        if np.ndim(K) == 0 or K.size == 1:
+            K = np.ones_like(ALPHA)
+        cat = lambda pole, M: np.concatenate([[pole], M.ravel()])
+        ps = self.param_slices
+        s_pole = float(coat_switch(0.0, p[ps["alpha0"]][0], p[ps["gamma"]][0]))
+        c_pole = p[ps["c0"]][0] * s_pole
+        k_pole = 1.0 + (p[ps["k_ratio"]][0] - 1.0) * s_pole if st.rigidity else 1.0
+        alpha_nodes = p[self.param_slices["alpha_nodes"]]
+        tension = lam_g[self.constraint_slices["area"]].copy()
+        load_mult = None
+        if st.load is not None:
+            load_mult = float(lam_g[self.constraint_slices["load"]][0])
+        energies = {"helfrich": helf, "bending_H2": bh2, "tension": ten, "pressure": pres,
+                    "total": helf + ten + pres, "volume": vol}
+        return Solution(
+            status=status, message=message, ipopt_status=rs, iterations=iters, seconds=secs,
+            s=cat(0.0, S), alpha=cat(0.0, ALPHA), x=cat(0.0, X), y=cat(w[0], Y), psi=cat(0.0, PS),
+            h=cat(tip_h, H), c=cat(c_pole, C * np.ones_like(ALPHA)), k=cat(k_pole, K), alpha_nodes=alpha_nodes.copy(), tension=tension,
+            energies=energies, tip_curvature=tip_h, tip_height=float(w[0]),
+            edge_radius=float(X[-1, -1]), load_multiplier=load_mult,
+            load_displacement=None if st.load is None else load_disp,
+            kkt_residual=kkt, degree=d, w=w, lam_g=lam_g, lam_x=lam_x)

@@ -1,0 +1,97 @@
+"""One place for the physics shared by the NLP, the BVP check and the outputs.
+
+Conventions (DESIGN.md section 1): W = k (H - C)^2 with k twice the usual kappa;
+lengths in R0, rigidities in k0 = k_bare, alpha = a / (2 pi R0^2), energies in 2 pi k0.
+Every function here takes numpy arrays or CasADi expressions alike.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+R0_NM = 20.0            # length scale (nm)
+KBT_PN_NM = 4.114       # default thermal energy (pN nm)
+ENERGY_CONVENTION = "W = k (H - C)^2, k = twice the usual kappa (paper's convention)"
+
+
+def _tanh(v):
+    if isinstance(v, (int, float, np.ndarray, np.generic)):
+        return np.tanh(v)
+    import casadi as ca   # CasADi expressions
+    return ca.tanh(v)
+
+
+def coat_switch(alpha, alpha0, gamma):
+    """S(alpha) = (1 - tanh(gamma (alpha - alpha0))) / 2: 1 in the coat, 0 outside."""
+    return 0.5 * (1.0 - _tanh(gamma * (alpha - alpha0)))
+
+
+def coat_switch_derivative(alpha, alpha0, gamma):
+    """dS/dalpha."""
+    t = _tanh(gamma * (alpha - alpha0))
+    return -0.5 * gamma * (1.0 - t * t)
+
+
+def band_switch(alpha, start, stop, gamma):
+    """1 on [start, stop] (material area), smooth tanh edges; the pinch collar."""
+    return 0.5 * (_tanh(gamma * (alpha - start)) - _tanh(gamma * (alpha - stop)))
+
+
+@dataclass(frozen=True)
+class Dimensionless:
+    """Scene parameters in the NLP's dimensionless units.
+
+    alpha_max: patch area / (2 pi R0^2); alpha0: coat area / (2 pi R0^2);
+    gamma: tanh sharpness (per unit alpha); c0 = C0 R0; k_ratio = k_coat / k_bare;
+    lam0 = lambda0 R0^2 / k_bare; pressure = p R0^3 / k_bare.
+    """
+    alpha_max: float
+    alpha0: float
+    gamma: float
+    c0: float
+    k_ratio: float
+    lam0: float
+    pressure: float
+    k_bare: float          # pN nm, for converting back
+    R0: float = R0_NM      # nm
+
+    def c(self, alpha):
+        return self.c0 * coat_switch(alpha, self.alpha0, self.gamma)
+
+    def dc(self, alpha):
+        return self.c0 * coat_switch_derivative(alpha, self.alpha0, self.gamma)
+
+    def k(self, alpha):
+        return 1.0 + (self.k_ratio - 1.0) * coat_switch(alpha, self.alpha0, self.gamma)
+
+    def dk(self, alpha):
+        return (self.k_ratio - 1.0) * coat_switch_derivative(alpha, self.alpha0, self.gamma)
+
+    # unit conversions -------------------------------------------------------
+    @property
+    def energy_unit_pN_nm(self) -> float:
+        return 2.0 * math.pi * self.k_bare
+
+    @property
+    def tension_unit_pN_per_nm(self) -> float:
+        return self.k_bare / self.R0 ** 2
+
+    @property
+    def force_unit_pN(self) -> float:
+        """A multiplier of a length constraint on E* = E/(2 pi k0) times this is pN."""
+        return 2.0 * math.pi * self.k_bare / self.R0
+
+
+def area_to_alpha(area_nm2: float, R0: float = R0_NM) -> float:
+    return area_nm2 / (2.0 * math.pi * R0 ** 2)
+
+
+def alpha_to_area(alpha: float, R0: float = R0_NM) -> float:
+    return alpha * 2.0 * math.pi * R0 ** 2
+
+
+def vesiculation_number(c0_per_nm: float, k_pN_nm: float, tension_pN_per_nm: float) -> float:
+    """Ves = (C0/2) sqrt(k / lambda0) (paper, with its k)."""
+    return 0.5 * c0_per_nm * math.sqrt(k_pN_nm / tension_pN_per_nm)

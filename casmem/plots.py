@@ -1,0 +1,117 @@
+"""Plots of a run directory: profile gallery, tip curvature and energies vs the scan value."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def _mpl():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def read_summary(run_dir) -> list[dict]:
+    with open(Path(run_dir) / "summary.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def _col(rows, key):
+    out = []
+    for r in rows:
+        try:
+            out.append(float(r[key]))
+        except (ValueError, TypeError, KeyError):
+            out.append(np.nan)
+    return np.array(out)
+
+
+def _xaxis(meta, rows):
+    par = meta["config"]["scan"]["parameter"]
+    if par == "coat.area" or par is None:
+        return _col(rows, "coat_area_nm2"), "coat area (nm$^2$)"
+    return _col(rows, "scan_value"), par
+
+
+def plot_run(run_dir) -> list[Path]:
+    run_dir = Path(run_dir)
+    plt = _mpl()
+    meta = json.loads((run_dir / "run.json").read_text())
+    rows = read_summary(run_dir)
+    if not rows:
+        return []
+    name = meta["config"].get("name", "")
+    written = []
+    ok = np.array([r["status"] in ("ok", "acceptable") for r in rows])
+    x, xlabel = _xaxis(meta, rows)
+    folds = meta.get("folds", [])
+
+    # profile gallery
+    prof_path = run_dir / "profiles.npz"
+    if prof_path.exists():
+        P = np.load(prof_path)
+        n = len(P["step"])
+        pick = np.unique(np.linspace(0, n - 1, min(n, 6)).round().astype(int))
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        cmap = plt.get_cmap("viridis")
+        for j, i in enumerate(pick):
+            r, z, c = P["r_nm"][i], P["z_nm"][i], P["C_per_nm"][i]
+            coat = np.abs(c) > 0.5 * max(np.abs(c).max(), 1e-300)
+            col = cmap(j / max(len(pick) - 1, 1))
+            for sgn in (1, -1):
+                ax.plot(sgn * r, z, color=col, lw=1.0, label=f"step {P['step'][i]}" if sgn == 1 else None)
+                ax.plot(np.where(coat, sgn * r, np.nan), np.where(coat, z, np.nan), color="tab:red", lw=2.2, alpha=0.7)
+        ax.set_aspect("equal")
+        ax.set_xlabel("r (nm)")
+        ax.set_ylabel("z (nm)")
+        ax.set_title(f"{name}: profiles (coat in red)")
+        ax.legend(fontsize=7, loc="lower right")
+        fig.tight_layout()
+        p = run_dir / "profiles.png"
+        fig.savefig(p, dpi=130)
+        plt.close(fig)
+        written.append(p)
+
+    # tip curvature
+    fig, ax = plt.subplots(figsize=(6, 4))
+    H = _col(rows, "tip_curvature_per_nm")
+    ax.plot(x[ok], H[ok], ".-", label="converged")
+    jump = np.array(["jump" in r.get("flag", "") for r in rows])
+    if jump.any():
+        ax.plot(x[jump], H[jump], "rx", ms=9, label="after a jump")
+    for f in folds:
+        if f["parameter"] in ("coat.area", meta["config"]["scan"]["parameter"]):
+            ax.plot([f["value_last_on_branch"]], [f["tip_curvature_before_per_nm"]], "ko", mfc="none", ms=9)
+            ax.annotate("fold", (f["value_last_on_branch"], f["tip_curvature_before_per_nm"]),
+                        textcoords="offset points", xytext=(6, -12))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("tip mean curvature H(0) (1/nm)")
+    ax.set_title(name)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    p = run_dir / "tip_curvature.png"
+    fig.savefig(p, dpi=130)
+    plt.close(fig)
+    written.append(p)
+
+    # energies
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for key, lab in (("energy_total_kBT", "total = helfrich + tension + pressure"),
+                     ("energy_helfrich_kBT", "helfrich: $\\int k(H-C)^2 dA$"),
+                     ("energy_bending_H2_kBT", "bending_H2: $\\int k H^2 dA$ (paper)"),
+                     ("energy_tension_kBT", "tension: $\\lambda_0 (A - \\pi R^2)$")):
+        ax.plot(x[ok], _col(rows, key)[ok], ".-", label=lab, ms=3)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("energy (k$_B$T)")
+    ax.set_title(f"{name} (W = k(H-C)$^2$, k = 2$\\kappa$)", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    p = run_dir / "energies.png"
+    fig.savefig(p, dpi=130)
+    plt.close(fig)
+    written.append(p)
+    return written

@@ -1,0 +1,107 @@
+"""A validated physical scene (from a resolved config) and its dimensionless form."""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import config as cfgmod
+from .mesh import MeshSpec
+from .nlp import Structure
+from .physics import Dimensionless, R0_NM, KBT_PN_NM, area_to_alpha
+
+BOLTZMANN_PN_NM_PER_K = 1.380649e-2
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Physical inputs of one solve (nm, pN, pN nm). Immutable; `with_value` makes a copy."""
+    cfg: dict
+
+    # --- physical accessors --------------------------------------------------
+    def get(self, key: str):
+        return cfgmod.get(self.cfg, key)
+
+    @property
+    def k_bare(self) -> float:
+        return self.get("membrane.bending_rigidity")
+
+    @property
+    def k_coat(self) -> float:
+        k = self.get("coat.bending_rigidity")
+        return self.k_bare if k is None else k
+
+    @property
+    def kbt(self) -> float:
+        t = self.get("membrane.temperature")
+        return KBT_PN_NM if t is None else BOLTZMANN_PN_NM_PER_K * t
+
+    @property
+    def band(self) -> tuple[float, float]:
+        """Collar band (nm^2 of material area)."""
+        start = self.get("load.band_start")
+        start = self.get("coat.area") if start is None else start
+        return start, start + self.get("load.band_width")
+
+    def with_value(self, key: str, value: float) -> "Scene":
+        cfg = copy.deepcopy(self.cfg)
+        node = cfg
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node[p]
+        node[parts[-1]] = float(value)
+        return Scene(cfg)
+
+    def validate(self) -> None:
+        """Re-validate (e.g. a scan value): raises ConfigError."""
+        cfgmod.resolve(self.cfg)
+
+    # --- numerics ---------------------------------------------------------------
+    def dimensionless(self) -> Dimensionless:
+        R0 = R0_NM
+        k0 = self.k_bare
+        return Dimensionless(
+            alpha_max=0.5 * (self.get("membrane.patch_radius") / R0) ** 2,
+            alpha0=area_to_alpha(self.get("coat.area"), R0),
+            gamma=self.get("coat.edge_sharpness"),
+            c0=self.get("coat.spontaneous_curvature") * R0,
+            k_ratio=self.k_coat / k0,
+            lam0=self.get("membrane.tension") * R0 ** 2 / k0,
+            pressure=self.get("membrane.pressure") * R0 ** 3 / k0,
+            k_bare=k0, R0=R0)
+
+    def mesh_spec(self) -> MeshSpec:
+        return MeshSpec(intervals=self.get("mesh.intervals"), degree=self.get("mesh.degree"),
+                        edge_cluster=self.get("mesh.edge_cluster"), adapt=self.get("mesh.adapt"))
+
+    def structure(self) -> Structure:
+        """Only the terms this scene (or its scan) needs."""
+        scan = self.get("scan.parameter")
+        pressure = self.get("membrane.pressure") != 0.0 or scan == "membrane.pressure"
+        rigidity = self.k_coat != self.k_bare or scan == "coat.bending_rigidity"
+        if scan == "membrane.bending_rigidity" and self.get("coat.bending_rigidity") is not None:
+            rigidity = True
+        return Structure(intervals=self.get("mesh.intervals"), degree=self.get("mesh.degree"),
+                         pressure=pressure, rigidity=rigidity, load=self.get("load.type"))
+
+    def ipopt_options(self) -> dict:
+        return {"tol": self.get("solver.tol"), "max_iter": self.get("solver.max_iter")}
+
+    def load_target_dimensionless(self, value_nm: float) -> float:
+        return value_nm / R0_NM
+
+
+def scene_from_config(path, overrides=None) -> Scene:
+    return Scene(cfgmod.load_config(path, overrides))
+
+
+def scan_values(scene: Scene) -> np.ndarray:
+    par = scene.get("scan.parameter")
+    if par is None:
+        return np.array([])
+    a, b, n = scene.get("scan.start"), scene.get("scan.stop"), scene.get("scan.steps")
+    if scene.get("scan.spacing") == "log":
+        return np.geomspace(a, b, n)
+    return np.linspace(a, b, n)
