@@ -162,7 +162,8 @@ def resolve(raw: Optional[dict], overrides: Optional[dict] = None) -> dict:
     unknown = [k for k in flat if k not in SCHEMA]
     if unknown:
         k = unknown[0]
-        close = [s for s in SCHEMA if s.split(".")[-1] == k.split(".")[-1]]
+        import difflib
+        close = difflib.get_close_matches(k, list(SCHEMA), n=1, cutoff=0.6)
         hint = f"; did you mean {close[0]}?" if close else ""
         raise ConfigError(f"{k}: unknown key{hint}")
     res = {}
