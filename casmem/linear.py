@@ -1,7 +1,9 @@
 """Closed-form small-slope (linearized Monge gauge) solution: an independent check.
 
 Scene: sharp step coat C = C0 for r < rc, 0 outside; rigidity k_coat inside, k_bare outside
-(the general case costs nothing; the usual check uses a uniform k), tension lambda0, p = 0,
+(the general case costs nothing; the usual check uses a uniform k), tension lambda0, pressure p
+(optional; + p V in E, V = pi int r^2 dz = -int z dA, which adds the particular solution
+w = -p / lambda0 and - (p/2) int z dA to the minimum energy below),
 a patch of flat radius R with z(R) = 0, z'(R) = 0, regular at r = 0. Small-slope energy
 
     E = int [ k (lap z / 2 - C)^2 + (lambda0 / 2) |grad z|^2 ] dA ,
@@ -54,6 +56,7 @@ class LinearSolution:
     R: float
     q_in: float
     q_out: float
+    pressure: float
     a: float            # scaled coefficients (see module docstring)
     b: float
     d: float
@@ -62,6 +65,7 @@ class LinearSolution:
     energy: float       # total small-slope E / (2 pi k_bare), closed form
     helfrich: float     # int k (H - C)^2 dA / (2 pi k_bare), by quadrature
     tension: float      # lam0 int |z'|^2 / 2 r dr, by quadrature
+    pressure_energy: float  # p V / (2 pi k0) = -p int z r dr
     r: np.ndarray = field(repr=False)     # a convenience grid with its fields
     z_r: np.ndarray = field(repr=False)
     dz_r: np.ndarray = field(repr=False)
@@ -103,12 +107,16 @@ class LinearSolution:
                 + self._z_out(rc))
 
     # --- public callables -------------------------------------------------------
+    @property
+    def _wp(self):
+        return -self.pressure / self.lam0
+
     def w(self, r):
         """lap z = 2 H."""
         r = np.asarray(r, float)
         inside = r < self.rc
         ro = np.where(inside, self.rc, r)
-        return np.where(inside, self._w_in(np.minimum(r, self.rc)), self._w_out(ro))
+        return np.where(inside, self._w_in(np.minimum(r, self.rc)), self._w_out(ro)) + self._wp
 
     def H(self, r):
         return 0.5 * self.w(r)
@@ -117,13 +125,15 @@ class LinearSolution:
         r = np.asarray(r, float)
         inside = r < self.rc
         ro = np.where(inside, self.rc, r)
-        return np.where(inside, self._dz_in(np.minimum(r, self.rc)), self._dz_out(ro))
+        return (np.where(inside, self._dz_in(np.minimum(r, self.rc)), self._dz_out(ro))
+                + 0.5 * self._wp * r)
 
     def z(self, r):
         r = np.asarray(r, float)
         inside = r < self.rc
         ro = np.where(inside, self.rc, r)
-        return np.where(inside, self._z_in(np.minimum(r, self.rc)), self._z_out(ro))
+        return (np.where(inside, self._z_in(np.minimum(r, self.rc)), self._z_out(ro))
+                + 0.25 * self._wp * (r * r - self.R ** 2))
 
     def C(self, r):
         return np.where(np.asarray(r) < self.rc, self.c0, 0.0)
@@ -133,7 +143,7 @@ class LinearSolution:
 
 
 def linear_solution(dim: Dimensionless, n_grid: int = 2001) -> LinearSolution:
-    """Small-slope solution for the scene `dim` (gamma and pressure are ignored: sharp step, p = 0).
+    """Small-slope solution for the scene `dim` (gamma is ignored: sharp step).
 
     Uses k_in = dim.k_ratio inside the coat and 1 outside (uniform k when k_ratio = 1).
     """
@@ -141,8 +151,6 @@ def linear_solution(dim: Dimensionless, n_grid: int = 2001) -> LinearSolution:
         raise ValueError("the Bessel solution needs lam0 > 0")
     if not (0 < dim.alpha0 < dim.alpha_max):
         raise ValueError("need 0 < alpha0 < alpha_max")
-    if dim.pressure != 0:
-        raise ValueError("the linear solution is for p = 0")
     c0, lam0 = float(dim.c0), float(dim.lam0)
     k_in, k_out = float(dim.k_ratio), 1.0
     rc, R = math.sqrt(2.0 * dim.alpha0), math.sqrt(2.0 * dim.alpha_max)
@@ -160,14 +168,21 @@ def linear_solution(dim: Dimensionless, n_grid: int = 2001) -> LinearSolution:
          (R * sps.i1e(q * R) - rc * sps.i1e(q * rc) * eI) / q,
          -(R * sps.k1e(q * R) * eK - rc * sps.k1e(q * rc)) / q],
     ])
-    rhs = np.array([2.0 * k_in * c0, 0.0, 0.0])
+    pr = float(dim.pressure)
+    wp = -pr / lam0            # particular solution of (k/2) lap w = lam0 w + p (both regions)
+    rhs = np.array([2.0 * k_in * c0 - (k_in - k_out) * wp, 0.0, -0.5 * wp * R * R])
     a, b, d = np.linalg.solve(Mx, rhs)
 
-    proto = LinearSolution(c0, k_in, k_out, lam0, rc, R, qi, q, a, b, d, 0.0, 0.0, 0.0, 0.0, 0.0,
+    proto = LinearSolution(c0, k_in, k_out, lam0, rc, R, qi, q, pr, a, b, d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                            np.empty(0), np.empty(0), np.empty(0), np.empty(0))
-    h0 = 0.5 * a * math.exp(-qi * rc)
+    h0 = float(proto.H(0.0))
     y0 = float(proto.z(0.0))
-    energy = k_in * c0 * (0.5 * c0 * rc ** 2 - 0.5 * rc * float(proto._dz_in(rc)))
+    opts = dict(limit=400, epsabs=0.0, epsrel=1e-12)
+    zr = (integrate.quad(lambda r: float(proto.z(r)) * r, 0.0, rc, **opts)[0]
+          + integrate.quad(lambda r: float(proto.z(r)) * r, rc, R, **opts)[0])
+    pressure_energy = -pr * zr          # p V / (2 pi k0), V = pi int r^2 dz = -2 pi int z r dr
+    energy = (k_in * c0 * (0.5 * c0 * rc ** 2 - 0.5 * rc * float(proto.dz(rc)))
+              - 0.5 * pr * zr)
 
     def helf(r):
         return float(proto.k(r) * (proto.H(r) - proto.C(r)) ** 2 * r)
@@ -175,7 +190,6 @@ def linear_solution(dim: Dimensionless, n_grid: int = 2001) -> LinearSolution:
     def tens(r):
         return float(0.5 * lam0 * proto.dz(r) ** 2 * r)
 
-    opts = dict(limit=400, epsabs=0.0, epsrel=1e-12)
     helfrich = (integrate.quad(helf, 0.0, rc, **opts)[0] + integrate.quad(helf, rc, R, **opts)[0])
     tension = (integrate.quad(tens, 0.0, rc, **opts)[0] + integrate.quad(tens, rc, R, **opts)[0])
 
@@ -183,5 +197,5 @@ def linear_solution(dim: Dimensionless, n_grid: int = 2001) -> LinearSolution:
     g1 = np.linspace(0.0, rc, n_grid // 3)
     g2 = rc + (R - rc) * np.linspace(0.0, 1.0, n_grid - n_grid // 3 + 1)[1:] ** 2
     r = np.concatenate([g1, g2])
-    return LinearSolution(c0, k_in, k_out, lam0, rc, R, qi, q, a, b, d, h0, y0, energy,
-                          helfrich, tension, r, proto.z(r), proto.dz(r), proto.H(r))
+    return LinearSolution(c0, k_in, k_out, lam0, rc, R, qi, q, pr, a, b, d, h0, y0, energy,
+                          helfrich, tension, pressure_energy, r, proto.z(r), proto.dz(r), proto.H(r))

@@ -207,10 +207,11 @@ class Problem:
             ("collocation_y", ca.vec(ca.mtimes(Yf, ca.DM(D.T)) - DSm * ca.sin(PSI))),
             ("area", DS * ca.mtimes(X, Wq) - dalpha),
         ]
-        load_disp = None
+        load_disp = load_den = None
         if st.load is not None:
-            load_disp = self._load_displacement(st.load, y0, X, Y, DS, ALPHA, S, Wq, par)
-            blocks.append(("load", load_disp - par("load_target")))
+            num, load_den = self._load_functional(st.load, y0, X, Y, DS, ALPHA, S, Wq, par)
+            load_disp = num / load_den
+            blocks.append(("load", num - par("load_target") * load_den))
         self.constraint_slices = {}
         off = 0
         for name, g in blocks:
@@ -244,6 +245,7 @@ class Problem:
         tip_h = ca.mtimes(Pf[0, :], ca.DM(Dfull[0, :]))[0] / DS[0]
         outs = [ALPHA, H, C, ca.MX(K) if not st.rigidity else K, helfrich, bending_h2, tension,
                 pressure, volume, tip_h]
+        outs.append(load_den if load_den is not None else ca.MX(np.nan))
         outs.append(load_disp if load_disp is not None else ca.MX(np.nan))
         self._diag = ca.Function("diag", [V, P], outs)
         self.build_seconds = time.perf_counter() - t0
@@ -261,20 +263,28 @@ class Problem:
 
     # ------------------------------------------------------------------------
     @staticmethod
-    def _load_displacement(kind, y0, X, Y, DS, ALPHA, S, Wq, par):
-        """The generalized displacement conjugate to each dead load (DESIGN.md 3)."""
+    def _load_functional(kind, y0, X, Y, DS, ALPHA, S, Wq, par):
+        """(numerator, denominator) of the displacement conjugate to each dead load.
+
+        The displacement is num/den (an area-weighted mean; den = 1 for the tip). The
+        constraint is imposed as num - t den = 0: each term couples one interval only,
+        so the Hessian stays sparse (num/den would make it dense). Its multiplier
+        times den is the multiplier of num/den = t, i.e. the force.
+        """
         if kind == "tip_pull":
-            return y0
-        def mean(weight, f):
-            num = ca.sum1(DS * ca.mtimes(weight * X * f, Wq))
-            den = ca.sum1(DS * ca.mtimes(weight * X, Wq))
-            return num / den
+            return y0, ca.MX(1.0)
+        def weighted(weight, f):
+            return ca.sum1(DS * ca.mtimes(weight * X * f, Wq)), ca.sum1(DS * ca.mtimes(weight * X, Wq))
         if kind == "coat_pull":
-            return mean(S, Y)
+            return weighted(S, Y)
         if kind == "collar_pinch":
             B = band_switch(ALPHA, par("band_start"), par("band_stop"), par("gamma"))
-            return mean(B, X)
+            return weighted(B, X)
         raise ValueError(kind)
+
+    def load_displacement(self, w: np.ndarray, p: np.ndarray) -> float:
+        """The load's conjugate displacement G(w) (dimensionless) at any primal point."""
+        return float(self._diag(w, p)[-1])
 
     @property
     def n_variables(self) -> int:
@@ -407,7 +417,7 @@ class Problem:
         N, d = st.intervals, st.degree
         out = self._diag(w, p)
         ALPHA, H, C, K = (np.array(o) for o in out[:4])
-        helf, bh2, ten, pres, vol, tip_h, load_disp = (float(o) for o in out[4:])
+        helf, bh2, ten, pres, vol, tip_h, load_den, load_disp = (float(o) for o in out[4:])
         vs = self.var_slices
         ds = w[vs["ds"]]
         X = w[vs["x"]].reshape(N, d, order="F")
@@ -426,7 +436,7 @@ class Problem:
         tension = lam_g[self.constraint_slices["area"]].copy()
         load_mult = None
         if st.load is not None:
-            load_mult = float(lam_g[self.constraint_slices["load"]][0])
+            load_mult = float(lam_g[self.constraint_slices["load"]][0]) * load_den
         energies = {"helfrich": helf, "bending_H2": bh2, "tension": ten, "pressure": pres,
                     "total": helf + ten + pres, "volume": vol}
         return Solution(

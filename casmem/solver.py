@@ -52,7 +52,70 @@ class SceneSolver:
 
     def solve(self, scene: Scene, warm: Optional[Solution] = None,
               load_target: Optional[float] = None) -> Solution:
-        """Solve one scene, warm-started from `warm` (primal and dual) if given."""
+        """Solve one scene, warm-started from `warm` (primal and dual) if given.
+
+        With a load, `load.control` decides what `load.value` prescribes: the conjugate
+        displacement itself, or a tip depth / tip curvature reached by a secant search
+        over the conjugate displacement (each trial warm-started from the nearest one).
+        """
+        if self.structure.load is None or load_target is not None:
+            return self._solve(scene, warm, load_target)
+        control = scene.get("load.control")
+        if warm is None or not warm.converged or warm.load_displacement is None:
+            warm = self.free_start(scene)
+            if not warm.converged:
+                return warm
+        if control == "displacement":
+            return self._solve(scene, warm, None)
+        return self.hit_target(scene, warm, control, scene.get("load.value"))
+
+    def free_start(self, scene: Scene) -> Solution:
+        """The unloaded solution, expressed in the loaded NLP (same variables)."""
+        free_scene = scene.with_value("load.value", 0.0)
+        free_cfg = dict(free_scene.cfg, load=dict(free_scene.cfg["load"], type=None))
+        free = SceneSolver(Scene(free_cfg)).solve(Scene(free_cfg))
+        if not free.converged:
+            return free
+        p, _ = self.parameters(scene, 0.0)
+        p[self.problem.param_slices["alpha_nodes"]] = free.alpha_nodes   # the free solution's own mesh
+        lam_g = np.concatenate([free.lam_g, [0.0]])   # zero force
+        g0 = self.problem.load_displacement(free.w, p)
+        # re-solve in the loaded NLP at the free displacement: zero force, same shape
+        p[self.problem.param_slices["load_target"]] = g0
+        return self.problem.solve(p, free.w, lam_g, free.lam_x)
+
+    def hit_target(self, scene: Scene, warm: Solution, control: str, target_si: float,
+                   tol: float = 1e-9, max_iter: int = 40) -> Solution:
+        """Secant search on the conjugate displacement t for tip depth or curvature."""
+        R0 = scene.dimensionless().R0
+        target = target_si / R0 if control == "tip_depth" else target_si * R0
+        obs = (lambda s: s.tip_height) if control == "tip_depth" else (lambda s: s.tip_curvature)
+        t0, s0 = warm.load_displacement, warm
+        f0 = obs(s0) - target
+        if abs(f0) <= tol * max(1.0, abs(target)):
+            return self._solve(scene, s0, t0)
+        slope = 1.0 if control == "tip_depth" else -0.5   # initial guesses of d(obs)/dt
+        best = None
+        for _ in range(max_iter):
+            t1 = t0 - f0 / slope
+            s1 = self._solve(scene, s0, t1)
+            if not s1.converged:   # too far: halve the secant step
+                t1 = 0.5 * (t0 + t1)
+                s1 = self._solve(scene, s0, t1)
+                if not s1.converged:
+                    return replace(s1, message=f"{control} target {target_si:g} not reached: "
+                                               f"{s1.message}")
+            f1 = obs(s1) - target
+            if abs(f1) <= tol * max(1.0, abs(target)):
+                return s1
+            if f1 != f0:
+                slope = (f1 - f0) / (t1 - t0)
+            t0, s0, f0 = t1, s1, f1
+            best = s1
+        return replace(best, status="failed",
+                       message=f"{control} target {target_si:g} not met in {max_iter} secant steps")
+
+    def _solve(self, scene: Scene, warm: Optional[Solution], load_target: Optional[float]) -> Solution:
         if warm is not None and warm.converged:
             p, nodes = self.parameters(scene, load_target, warm)
             if scene.mesh_spec().adapt:
