@@ -61,14 +61,22 @@ def plot_run(run_dir) -> list[Path]:
         for j, i in enumerate(pick):
             r, z, c = P["r_nm"][i], P["z_nm"][i], P["C_per_nm"][i]
             coat = np.abs(c) > 0.5 * max(np.abs(c).max(), 1e-300)
+            band = None
+            load = meta["config"].get("load", {}) or {}
+            if load.get("type") == "collar_pinch":
+                a = P["area_nm2"][i]
+                b0 = load.get("band_start") if load.get("band_start") is not None else meta["config"]["coat"]["area"]
+                band = (a >= b0) & (a <= b0 + load["band_width"])
             col = cmap(j / max(len(pick) - 1, 1))
             for sgn in (1, -1):
                 ax.plot(sgn * r, z, color=col, lw=1.0, label=f"step {P['step'][i]}" if sgn == 1 else None)
                 ax.plot(np.where(coat, sgn * r, np.nan), np.where(coat, z, np.nan), color="tab:red", lw=2.2, alpha=0.7)
+                if band is not None:
+                    ax.plot(np.where(band, sgn * r, np.nan), np.where(band, z, np.nan), color="tab:orange", lw=3, alpha=0.8)
         ax.set_aspect("equal")
         ax.set_xlabel("r (nm)")
         ax.set_ylabel("z (nm)")
-        ax.set_title(f"{name}: profiles (coat in red)")
+        ax.set_title(f"{name}: profiles (coat red" + (", collar orange)" if (meta["config"].get("load") or {}).get("type") == "collar_pinch" else ")"), fontsize=9)
         ax.legend(fontsize=7, loc="lower right")
         fig.tight_layout()
         p = run_dir / "profiles.png"
@@ -97,6 +105,33 @@ def plot_run(run_dir) -> list[Path]:
     fig.savefig(p, dpi=130)
     plt.close(fig)
     written.append(p)
+
+    # loads: force and energy against the tip depth (and tip curvature for a pinch)
+    load = meta["config"].get("load", {}) or {}
+    if load.get("type"):
+        F = _col(rows, "force_pN")
+        Z = _col(rows, "tip_height_nm")
+        against = [("tip_height_nm", "tip height Z (nm)")]
+        if load.get("type") == "collar_pinch" or load.get("control") == "tip_curvature":
+            against.append(("tip_curvature_per_nm", "tip curvature H(0) (1/nm)"))
+        if meta["config"]["scan"]["parameter"] == "coat.area":
+            against.append(("coat_area_nm2", "coat area (nm$^2$)"))
+        fig, axes = plt.subplots(2, len(against), figsize=(5 * len(against), 6.5), squeeze=False)
+        for j, (key, lab) in enumerate(against):
+            xv = _col(rows, key)
+            axes[0, j].plot(xv[ok], F[ok], ".-")
+            axes[0, j].set_ylabel(f"{load['type']} force (pN)")
+            axes[1, j].plot(xv[ok], _col(rows, "energy_total_kBT")[ok], ".-", label="total")
+            axes[1, j].plot(xv[ok], _col(rows, "energy_bending_H2_kBT")[ok], ".-", label="bending_H2 (paper)")
+            axes[1, j].set_ylabel("membrane energy (k$_B$T)")
+            axes[1, j].set_xlabel(lab)
+            axes[1, j].legend(fontsize=7)
+        fig.suptitle(f"{name}: force > 0 pulls deeper / squeezes", fontsize=9)
+        fig.tight_layout()
+        p = run_dir / "force.png"
+        fig.savefig(p, dpi=130)
+        plt.close(fig)
+        written.append(p)
 
     # energies
     fig, ax = plt.subplots(figsize=(6, 4))

@@ -90,12 +90,16 @@ class SceneSolver:
         R0 = scene.dimensionless().R0
         target = target_si / R0 if control == "tip_depth" else target_si * R0
         obs = (lambda s: s.tip_height) if control == "tip_depth" else (lambda s: s.tip_curvature)
-        t0, s0 = warm.load_displacement, warm
+        t0 = warm.load_displacement
+        s0 = self._solve(scene, warm, t0)      # this scene at the warm start's displacement
+        if not s0.converged:
+            return s0
         f0 = obs(s0) - target
         if abs(f0) <= tol * max(1.0, abs(target)):
-            return self._solve(scene, s0, t0)
+            return s0
         slope = 1.0 if control == "tip_depth" else -0.5   # initial guesses of d(obs)/dt
         best = None
+        secs, iters = s0.seconds, max(s0.iterations, 0)
         for _ in range(max_iter):
             t1 = t0 - f0 / slope
             s1 = self._solve(scene, s0, t1)
@@ -105,9 +109,11 @@ class SceneSolver:
                 if not s1.converged:
                     return replace(s1, message=f"{control} target {target_si:g} not reached: "
                                                f"{s1.message}")
+            secs += s1.seconds
+            iters += max(s1.iterations, 0)
             f1 = obs(s1) - target
             if abs(f1) <= tol * max(1.0, abs(target)):
-                return s1
+                return replace(s1, seconds=secs, iterations=iters)   # totals of the search
             if f1 != f0:
                 slope = (f1 - f0) / (t1 - t0)
             t0, s0, f0 = t1, s1, f1
