@@ -101,15 +101,19 @@ def profile_arrays(scene: Scene, sol: Solution) -> dict:
     }
 
 
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write to a temp file in the same folder, fsync, then rename: never half a file."""
+def atomic_write(path: Path, data: bytes, durable: bool = False) -> None:
+    """Write to a temp file in the same folder, then rename: never half a file.
+
+    The rename is atomic against a killed process; `durable` also fsyncs (power loss).
+    """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".")
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
+            if durable:
+                f.flush()
+                os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -205,19 +209,19 @@ class RunWriter:
         w.writeheader()
         for r in self.rows:
             w.writerow({k: _fmt(v) for k, v in r.items()})
-        atomic_write(self.dir / "summary.csv", buf.getvalue().encode())
+        atomic_write(self.dir / "summary.csv", buf.getvalue().encode(), durable=final)
         if self.profiles and (profiles or final):
             arrays = {"step": np.array([p["step"] for p in self.profiles])}
             for key in self.profiles[0]:
                 if key != "step":
                     arrays[key] = np.stack([p[key] for p in self.profiles])
             b = io.BytesIO()
-            np.savez_compressed(b, **arrays)
-            atomic_write(self.dir / "profiles.npz", b.getvalue())
+            (np.savez_compressed if final else np.savez)(b, **arrays)
+            atomic_write(self.dir / "profiles.npz", b.getvalue(), durable=final)
         meta = dict(self.meta, status=status, finished=status == "finished",
                     wall_seconds=time.time() - self.started, steps=self.steps_meta,
                     folds=self.folds, events=self.events)
-        atomic_write(self.dir / "run.json", json.dumps(meta, indent=1, default=_json_default).encode())
+        atomic_write(self.dir / "run.json", json.dumps(meta, indent=1, default=_json_default).encode(), durable=final)
 
 
 def _fmt(v):
