@@ -182,7 +182,6 @@ class Continuation:
                     reached = step.reached
                     other = self.jump(*reached, v)
                     if other is not None:
-                        d = distance(reached[1], other, self.c0)
                         self.record_fold(reached[0], reached[1], v, other,
                                          note="continuation could not pass this value: the branch "
                                               "ends at a fold; the solver jumped to another branch")

@@ -74,7 +74,6 @@ def solution_row(scene: Scene, sol: Solution, step: int, scan_value, flag: str =
         })
         if sol.load_multiplier is not None:
             row["force_pN"] = force_pN(scene, sol)
-            kind = scene.get("load.type")
             row["load_displacement_nm"] = sol.load_displacement * R0
     return {k: row.get(k, "") for k in SUMMARY_COLUMNS}
 
