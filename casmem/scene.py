@@ -54,10 +54,6 @@ class Scene:
         node[parts[-1]] = float(value)
         return Scene(cfg)
 
-    def validate(self) -> None:
-        """Re-validate (e.g. a scan value): raises ConfigError."""
-        cfgmod.resolve(self.cfg)
-
     # --- numerics ---------------------------------------------------------------
     def dimensionless(self) -> Dimensionless:
         R0 = R0_NM
