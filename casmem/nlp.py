@@ -81,7 +81,7 @@ class Solution:
     c: np.ndarray               # spontaneous curvature at the same points
     k: np.ndarray               # rigidity k/k0 at the same points
     alpha_nodes: np.ndarray     # material nodes (N+1)
-    tension: np.ndarray         # lambda~ at alpha_nodes[1:], from the area multipliers
+    tension: np.ndarray         # lambda~ at alpha_nodes[1:]: area multipliers (+ load density, see _load_potential)
     energies: dict              # helfrich, bending_H2, tension, pressure, total (dimensionless)
     tip_curvature: float
     tip_height: float
@@ -282,6 +282,22 @@ class Problem:
             return weighted(B, X)
         raise ValueError(kind)
 
+    def _load_potential(self, kind, mu, alpha, x, y, p):
+        """mu w(alpha) (f - t) at the nodes: the load term's energy per area.
+
+        The load constraint adds mu w (f - t) per unit material area to the Lagrangian, so
+        the area multiplier is the membrane tension minus that density; adding it back gives
+        the tension that carries the force across a cut (the one in the first integral).
+        """
+        ps = self.param_slices
+        t = p[ps["load_target"]][0]
+        if kind == "tip_pull":            # a point load at the pole: no area density
+            return np.zeros_like(alpha)
+        if kind == "coat_pull":
+            return mu * coat_switch(alpha, p[ps["alpha0"]][0], p[ps["gamma"]][0]) * (y - t)
+        band = band_switch(alpha, p[ps["band_start"]][0], p[ps["band_stop"]][0], p[ps["gamma"]][0])
+        return mu * band * (x - t)
+
     def load_displacement(self, w: np.ndarray, p: np.ndarray) -> float:
         """The load's conjugate displacement G(w) (dimensionless) at any primal point."""
         return float(self._diag(w, p)[-1])
@@ -436,7 +452,9 @@ class Problem:
         tension = lam_g[self.constraint_slices["area"]].copy()
         load_mult = None
         if st.load is not None:
-            load_mult = float(lam_g[self.constraint_slices["load"]][0]) * load_den
+            mu = float(lam_g[self.constraint_slices["load"]][0])
+            load_mult = mu * load_den
+            tension = tension + self._load_potential(st.load, mu, alpha_nodes[1:], X[:, -1], Y[:, -1], p)
         energies = {"helfrich": helf, "bending_H2": bh2, "tension": ten, "pressure": pres,
                     "total": helf + ten + pres, "volume": vol}
         return Solution(

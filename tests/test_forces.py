@@ -54,3 +54,34 @@ def test_tip_depth_control_hits_target_and_zero_load_is_free():
     sc0 = sc.with_value("load.value", free.tip_height * 20)
     zero = sv.solve(sc0, free)
     assert abs(zero.load_multiplier) < 1e-6
+
+
+@pytest.mark.parametrize("kind", ["coat_pull", "tip_pull", "collar_pinch"])
+def test_multiplier_is_first_integral_force(kind):
+    """The vertical force across a cut (the first integral of the shape equations, evaluated
+    on the NLP solution with its tension field) equals the applied load carried inside the cut:
+    -F (all of it) for the tip pull, -F times the coat area fraction inside the cut for the
+    coat pull, and zero for the radial collar pinch (it has no vertical component)."""
+    from scipy.integrate import cumulative_trapezoid
+    from casmem.bvp import first_integral_residual
+    from casmem.physics import area_to_alpha, coat_switch
+    from test_nlp_vs_bvp import bvp_guess
+    sc = make_scene(**{**BASE, "mesh.intervals": 160, "load.type": kind, "load.control": "displacement"})
+    sv = SceneSolver(sc)
+    free = sv.free_start(sc)
+    sol = sv.solve(sc, free, load_target=free.load_displacement + (-0.05 if kind == "collar_pinch" else -0.5))
+    assert sol.converged
+    dim, g = sc.dimensionless(), bvp_guess(sol)
+    a, f = g["alpha"], sol.load_multiplier
+    F = first_integral_residual(a, g["x"], g["y"], g["psi"], g["h"], g["lam"], dim)
+    if kind == "coat_pull":
+        S = coat_switch(a, dim.alpha0, dim.gamma)
+        carried = -f * cumulative_trapezoid(S, a, initial=0.0) / np.trapezoid(S, a)
+    else:
+        carried = np.full_like(a, -f if kind == "tip_pull" else 0.0)
+    # pointwise F needs d(k(H-C))/da by differences: skip the sharp switches and the pole,
+    # where a point load makes H diverge logarithmically
+    edges = [dim.alpha0] + ([area_to_alpha(b) for b in sc.band] if kind == "collar_pinch" else [])
+    away = (a > 0.5) & np.all([np.abs(a - e) > 10.0 / dim.gamma for e in edges], axis=0)
+    assert abs(f) > 1e-3
+    assert np.max(np.abs(F - carried)[away]) < 3e-3 * abs(f)
