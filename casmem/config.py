@@ -49,7 +49,7 @@ SCHEMA: dict[str, Key] = {
     "membrane.bending_rigidity": Key(float, 320.0, 0.0, 1e5, open_lo=True, doc="k of the bare membrane (pN nm; twice the usual kappa)"),
     "membrane.tension": Key(float, 0.02, 0.0, 10.0, doc="edge tension lambda0 (pN/nm)"),
     "membrane.pressure": Key(float, 0.0, -1.0, 1.0, doc="pressure p (pN/nm^2); p > 0 pushes along +n, into the bud"),
-    "membrane.patch_radius": Key(float, 400.0, 0.0, 1e4, open_lo=True, doc="flat radius of the patch (nm); alpha_max = R^2 / (2 R0^2)"),
+    "membrane.patch_radius": Key(float, 400.0, 1.0, 1e4, doc="flat radius of the patch (nm); alpha_max = R^2 / (2 R0^2)"),
     "membrane.temperature": Key(float, None, 0.0, 1000.0, open_lo=True, nullable=True, doc="K; null: kBT = 4.114 pN nm"),
     "coat.area": Key(float, 10000.0, 0.0, None, doc="coat area (nm^2 of material area)"),
     "coat.spontaneous_curvature": Key(float, 0.02, -0.5, 0.5, doc="C0 (1/nm)"),
@@ -66,7 +66,7 @@ SCHEMA: dict[str, Key] = {
     "scan.steps": Key(int, 50, 1, 100000, doc="number of solutions from start to stop, both included"),
     "scan.spacing": Key(str, "linear", choices=("linear", "log"), doc="grid spacing"),
     "scan.stop_when.neck_radius_below": Key(float, None, 0.0, None, open_lo=True, nullable=True, doc="stop when the neck radius (nm) falls below this"),
-    "scan.trace": Key(bool, False, doc="trace whole branches through folds (issue 6; not yet available)"),
+    "scan.trace": Key(bool, False, doc="trace the whole equilibrium curve through folds (stable and unstable branches; scan.steps sets the resolution in the scanned parameter)"),
     "mesh.intervals": Key(int, 120, 8, 20000, doc="material intervals N"),
     "mesh.degree": Key(int, 4, 1, 8, doc="Radau collocation degree"),
     "mesh.edge_cluster": Key(float, 12.0, 0.0, 1000.0, doc="node clustering at the coat edge (0: none)"),
@@ -76,19 +76,43 @@ SCHEMA: dict[str, Key] = {
     "solver.max_halvings": Key(int, 6, 0, 30, doc="step halvings before a step is recorded as failed"),
     "solver.jump_threshold": Key(float, 0.05, 0.0, None, open_lo=True, doc="relative change in tip curvature/height that triggers the fold test"),
     "output.dir": Key(str, None, nullable=True, doc="null: results/<name>"),
+    # casmem sweep: a grid of (lambda0, C0) cases, each the config's scan (casmem/sweep.py)
+    "sweep.tension.start": Key(float, 1e-4, 0.0, 10.0, open_lo=True, doc="first edge tension lambda0 (pN/nm)"),
+    "sweep.tension.stop": Key(float, 1.0, 0.0, 10.0, open_lo=True, doc="last edge tension (pN/nm)"),
+    "sweep.tension.steps": Key(int, 7, 1, 1000, doc="number of tensions, both ends included"),
+    "sweep.tension.spacing": Key(str, "log", choices=("linear", "log"), doc="tension grid spacing"),
+    "sweep.spontaneous_curvature.start": Key(float, 0.0, -0.5, 0.5, doc="first coat C0 (1/nm)"),
+    "sweep.spontaneous_curvature.stop": Key(float, 0.05, -0.5, 0.5, doc="last coat C0 (1/nm)"),
+    "sweep.spontaneous_curvature.steps": Key(int, 6, 1, 1000, doc="number of C0 values, both ends included"),
+    "sweep.spontaneous_curvature.spacing": Key(str, "linear", choices=("linear", "log"), doc="C0 grid spacing"),
+    "sweep.scale_with_c0": Key(bool, True, doc="scale coat areas by (C_ref/C0)^2 and the patch radius by C_ref/C0, C_ref = coat.spontaneous_curvature (the paper sized its phase-diagram patches by 1/C0)"),
+    "sweep.workers": Key(int, 2, 1, 4096, doc="parallel cases (processes)"),
+    "sweep.backend": Key(str, "loky", choices=("loky", "multiprocessing", "threading", "dask", "sequential"), nullable=True, doc="joblib backend; dask needs a dask.distributed Client; null: the active joblib.parallel_backend"),
+    "sweep.case_plots": Key(bool, False, doc="write each case's plots too"),
 }
 
-SECTIONS = ("membrane", "coat", "load", "scan", "mesh", "solver", "output")
+TRACEABLE = ("coat.area", "coat.spontaneous_curvature")
+SECTIONS = ("membrane", "coat", "load", "scan", "mesh", "solver", "output", "sweep")
 SCANNABLE = tuple(k for k, v in SCHEMA.items()
-                  if v.kind is float and not k.startswith(("scan.", "solver.", "mesh.")))
+                  if v.kind is float and not k.startswith(("scan.", "solver.", "mesh.", "sweep.")))
+
+
+def _is_group(key: str) -> bool:
+    """A section or subsection (e.g. `scan.stop_when`): a mapping of keys, not a value."""
+    return key not in SCHEMA and any(k.startswith(key + ".") for k in SCHEMA)
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
     out = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
-        if isinstance(v, dict):
+        if key in SCHEMA:            # a value, even a mapping (reported by _coerce)
+            out[key] = v
+        elif isinstance(v, dict):
             out.update(_flatten(v, key + "."))
+        elif _is_group(key):
+            if v is not None:        # `stop_when:` left empty is an empty mapping
+                raise ConfigError(f"{key}: expected a mapping of its keys, got {v!r}")
         else:
             out[key] = v
     return out
@@ -112,17 +136,31 @@ def get(cfg: dict, key: str):
     return node
 
 
+TINY = 1e-300   # nonzero floats below this are rejected (see _coerce)
+_YAML11_EXP = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
 def _coerce(key: str, spec: Key, value):
     if value is None:
         if spec.nullable or spec.default is None:
             return None
         raise ConfigError(f"{key}: null is not allowed; expected {spec.kind.__name__} in {spec.allowed()}")
     if spec.kind is float:
+        if isinstance(value, str) and _YAML11_EXP.fullmatch(value.strip()):
+            value = float(value)   # YAML 1.1 reads 1e-4 (no dot) as a string
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{key}: expected a number, got {value!r} ({type(value).__name__})")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:      # an integer literal beyond the float range
+            raise ConfigError(f"{key}: an integer of {len(str(abs(value)))} digits is beyond the float "
+                              f"range; allowed {spec.allowed()}") from None
         if not math.isfinite(value):
             raise ConfigError(f"{key}: {value!r} is not finite")
+        if value != 0.0 and abs(value) < TINY:
+            # subnormal inputs turn into inf or 0/0 once scaled (lambda0 R0^2 / k, kBT)
+            raise ConfigError(f"{key}: {value!r} is too small to compute with (|value| < {TINY:g}); "
+                              f"allowed {spec.allowed()}" + (" or exactly 0" if spec.lo == 0 and not spec.open_lo else ""))
     elif spec.kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
@@ -153,12 +191,18 @@ def resolve(raw: Optional[dict], overrides: Optional[dict] = None) -> dict:
         raise ConfigError(f"config: expected a mapping at the top level, got {type(raw).__name__}")
     for sec, v in raw.items():
         if sec != "name" and sec not in SECTIONS:
+            if isinstance(sec, str) and (sec in SCHEMA or _is_group(sec)):
+                head, _, rest = sec.partition(".")
+                raise ConfigError(f"{sec}: a dotted key at the top level; nest it ({head}: {{{rest}: ...}})")
             raise ConfigError(f"{sec}: unknown section; known: name, " + ", ".join(SECTIONS))
         if sec in SECTIONS and v is not None and not isinstance(v, dict):
             raise ConfigError(f"{sec}: expected a mapping, got {v!r}")
-    flat = _flatten({k: (v if v is not None else {}) for k, v in raw.items()})
+    flat = _flatten({k: (v if v is not None or k not in SECTIONS else {}) for k, v in raw.items()})
     for key, v in (overrides or {}).items():
-        flat[key] = v
+        if _is_group(key) and not isinstance(v, dict):
+            raise ConfigError(f"{key}: a section, not a key; set one of its keys, e.g. "
+                              f"{next(k for k in SCHEMA if k.startswith(key + '.'))}=VALUE")
+        flat.update(_flatten({key: v}))     # --set coat={area: 1000} sets coat.area
     unknown = [k for k in flat if k not in SCHEMA]
     if unknown:
         k = unknown[0]
@@ -179,13 +223,22 @@ def _cross_check(c: dict) -> None:
         raise ConfigError(f"coat.area: {c['coat.area']:g} nm^2 is not smaller than the patch area "
                           f"pi R^2 = {patch_area:.6g} nm^2 (membrane.patch_radius = {c['membrane.patch_radius']:g})")
     par = c["scan.parameter"]
+    if par is None and (c["scan.start"] is not None or c["scan.stop"] is not None):
+        raise ConfigError("scan.parameter: null, but scan.start/scan.stop are set; name the key to scan "
+                          "(e.g. coat.area) or remove them")
     if par is not None:
         if par not in SCANNABLE:
             raise ConfigError(f"scan.parameter: {par!r} cannot be scanned; use one of " + ", ".join(SCANNABLE))
         for end in ("scan.start", "scan.stop"):
             if c[end] is None:
                 raise ConfigError(f"{end}: required when scan.parameter is set")
-            _coerce(par, SCHEMA[par], c[end])  # each end must be a valid value of the scanned key
+            try:
+                _coerce(par, SCHEMA[par], c[end])  # each end must be a valid value of the scanned key
+            except ConfigError as exc:
+                raise ConfigError(f"{exc} (the value of {end})") from None
+        if c["scan.start"] == c["scan.stop"] and c["scan.steps"] > 1:
+            raise ConfigError(f"scan.stop: equals scan.start ({c['scan.start']:g}); give two different ends, "
+                              "or scan.steps: 1 for a single solve")
         if c["scan.spacing"] == "log" and (c["scan.start"] <= 0 or c["scan.stop"] <= 0):
             raise ConfigError("scan.spacing: log needs scan.start and scan.stop > 0")
         if par == "coat.area":
@@ -198,15 +251,40 @@ def _cross_check(c: dict) -> None:
                 raise ConfigError(f"scan.start: patch_radius {low:g} nm leaves no room for coat.area {c['coat.area']:g} nm^2")
         if par.startswith("load.") and c["load.type"] is None:
             raise ConfigError(f"scan.parameter: {par} needs a load (load.type)")
+    if c["scan.trace"]:
+        # the tracer deepens the bud (coat height down, then the neck in): growing coats
+        if par not in TRACEABLE:
+            raise ConfigError(f"scan.trace: tracing needs scan.parameter in {', '.join(TRACEABLE)} (got {par})")
+        if not c["scan.stop"] > c["scan.start"]:
+            raise ConfigError("scan.trace: trace with scan.stop > scan.start (a growing coat)")
+        if c["load.type"] is not None:
+            raise ConfigError("scan.trace: the tracer holds the coat height or the neck itself; set load.type: null")
     if c["load.type"] is None:
         return
     if c["load.type"] == "collar_pinch":
-        start = c["load.band_start"] if c["load.band_start"] is not None else c["coat.area"]
-        if start + c["load.band_width"] >= patch_area:
-            raise ConfigError(f"load.band_width: the collar band [{start:g}, {start + c['load.band_width']:g}] nm^2 "
-                              f"does not fit in the patch ({patch_area:.6g} nm^2)")
-    if c["load.type"] in ("coat_pull",) and c["coat.area"] <= 0 and par != "coat.area":
-        raise ConfigError("load.type: coat_pull needs coat.area > 0")
+        _check_band(c, "")
+        if par in ("coat.area", "membrane.patch_radius", "load.band_start", "load.band_width"):
+            for end in ("scan.start", "scan.stop"):   # the fit is monotone in each: the ends decide
+                _check_band(dict(c, **{par: c[end]}), f"{end}: at {par} = {c[end]:g}, ")
+    if c["load.type"] in ("coat_pull",):
+        if c["coat.area"] <= 0 and par != "coat.area":
+            raise ConfigError("load.type: coat_pull needs coat.area > 0")
+        if par == "coat.area" and min(c["scan.start"], c["scan.stop"]) <= 0:
+            end = "scan.start" if c["scan.start"] <= 0 else "scan.stop"
+            raise ConfigError(f"{end}: coat_pull needs coat.area > 0 at every scan value")
+
+
+def _check_band(c: dict, where: str) -> None:
+    """The collar band [start, start + width] (material area) must lie inside the patch."""
+    patch_area = math.pi * c["membrane.patch_radius"] ** 2
+    given = c["load.band_start"] is not None
+    start = c["load.band_start"] if given else c["coat.area"]
+    if given and start >= patch_area:
+        raise ConfigError(f"{where or 'load.band_start: '}the collar band starts at {start:g} nm^2, outside the "
+                          f"patch ({patch_area:.6g} nm^2)")
+    if start + c["load.band_width"] >= patch_area:
+        raise ConfigError(f"{where or 'load.band_width: '}the collar band [{start:g}, {start + c['load.band_width']:g}] "
+                          f"nm^2 does not fit in the patch ({patch_area:.6g} nm^2)")
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -215,6 +293,8 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ConfigError(f"--set {text!r}: expected key=value, e.g. membrane.tension=0.02")
     key, val = text.split("=", 1)
     key = key.strip()
+    if not key:
+        raise ConfigError(f"--set {text!r}: no key before '='; expected key=value, e.g. membrane.tension=0.02")
     try:
         value = yaml.safe_load(val)
     except yaml.YAMLError as exc:
@@ -224,12 +304,22 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 def load_config(path, overrides: Optional[list[str]] = None) -> dict:
     try:
-        with open(path) as f:
+        with open(path, encoding="utf-8") as f:
             raw = yaml.safe_load(f)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such config file") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a text (UTF-8) file: {exc}") from None
+    except OSError as exc:     # a directory, no permission, ...
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if raw is None:
+        raise ConfigError(f"{path}: the config file is empty; write at least a name "
+                          "(`casmem config` prints every key with its default)")
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: expected a mapping of sections (membrane:, coat:, ...) at the top level, "
+                          f"got {type(raw).__name__}")
     ov = dict(parse_override(t) for t in (overrides or []))
     return resolve(raw, ov)
 

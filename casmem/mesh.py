@@ -24,19 +24,57 @@ class MeshSpec:
     adapt: bool = True            # re-place nodes in the arc length of the previous solution
 
 
-def _monitor(rho, rho_c, width, spec: MeshSpec):
+GAMMA_REF = 20.0   # the paper's coat edge sharpness
+
+
+def _edge_amplitude(gamma: float, spec: MeshSpec) -> float:
+    """Cluster amplitude: edge_cluster, raised in proportion to gamma above GAMMA_REF.
+
+    The cluster is a few tanh widths (1/gamma) wide, so at a fixed amplitude its share of
+    the nodes falls like 1/gamma: at gamma = 200 it got about one node and the edge was
+    unresolved (stress campaign: mesh change 7e-4, force-balance residual 0.5). Scaling
+    the amplitude keeps the share it has at the paper's gamma = 20.
+    """
+    return spec.edge_cluster * max(1.0, gamma / GAMMA_REF)
+
+
+def _monitor(rho, rho_c, width, spec: MeshSpec, amplitude=None):
     bud = rho_c + 2.0
     far = 1.0 / (1.0 + np.maximum(rho - bud, 0.0) / spec.far_field)
-    edge = spec.edge_cluster / np.cosh(np.clip((rho - rho_c) / width, -300, 300)) ** 2 if spec.edge_cluster > 0 else 0.0
+    amp = spec.edge_cluster if amplitude is None else amplitude
+    edge = amp / np.cosh(np.clip((rho - rho_c) / width, -300, 300)) ** 2 if amp > 0 else 0.0
     return far + edge
 
 
-def _equidistribute(a, b, n, fun):
+def _grid(a, b, n, focus=None):
+    """n points on [a, b], plus a dense band on focus = (centre, width) so that a sharp
+    edge cluster is integrated (and inverted) accurately."""
+    t = np.linspace(a, b, n)
+    if focus is not None:
+        band = focus[0] + focus[1] * np.linspace(-8.0, 8.0, 801)
+        t = np.union1d(t, band[(band > a) & (band < b)])
+    return t
+
+
+def _equidistribute(a, b, n, fun, focus=None):
     """n intervals on [a, b] with equal integral of fun."""
-    t = np.linspace(a, b, 4001)
+    t = _grid(a, b, 4001, focus)
     m = fun(t)
     cum = np.concatenate([[0.0], np.cumsum(0.5 * (m[1:] + m[:-1]) * np.diff(t))])
     return np.interp(np.linspace(0.0, cum[-1], n + 1), cum, t)
+
+
+def _split_at_edge(t_max, c, width, n, fun):
+    """n intervals on [0, t_max] equidistributing fun with a node exactly at c:
+    (nodes, index of the node at c)."""
+    t = _grid(0.0, t_max, 20001, (c, width))
+    m = fun(t)
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (m[1:] + m[:-1]) * np.diff(t))])
+    frac = np.interp(c, t, cum) / cum[-1]
+    n_in = int(np.clip(round(frac * n), 2, n - 2))
+    nodes = np.concatenate([_equidistribute(0.0, c, n_in, fun, (c, width)),
+                            _equidistribute(c, t_max, n - n_in, fun, (c, width))[1:]])
+    return nodes, n_in
 
 
 def material_nodes(alpha_max: float, alpha0: float, gamma: float, spec: MeshSpec) -> np.ndarray:
@@ -49,15 +87,9 @@ def material_nodes(alpha_max: float, alpha0: float, gamma: float, spec: MeshSpec
     rho_c = np.sqrt(2.0 * alpha0)
     # tanh width 1/gamma in alpha is 1/(gamma rho_c) in rho
     width = spec.edge_width / (gamma * max(rho_c, 0.25))
-    fun = lambda r: _monitor(r, rho_c, width, spec)
-    t = np.linspace(0.0, rho_max, 20001)
-    m = fun(t)
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (m[1:] + m[:-1]) * np.diff(t))])
-    frac = np.interp(rho_c, t, cum) / cum[-1]
-    n_in = int(np.clip(round(frac * n), 2, n - 2))
-    inner = _equidistribute(0.0, rho_c, n_in, fun)
-    outer = _equidistribute(rho_c, rho_max, n - n_in, fun)
-    rho = np.concatenate([inner, outer[1:]])
+    amp = _edge_amplitude(gamma, spec)
+    fun = lambda r: _monitor(r, rho_c, width, spec, amp)
+    rho, n_in = _split_at_edge(rho_max, rho_c, width, n, fun)
     alpha = 0.5 * rho ** 2
     alpha[0], alpha[n_in], alpha[-1] = 0.0, alpha0, alpha_max
     return alpha
@@ -72,10 +104,15 @@ def adapted_nodes(s_of_alpha, alpha_max: float, alpha0: float, gamma: float, spe
     keeps the neck resolved as it closes. `s_of_alpha` is a callable alpha -> s.
     """
     n = spec.intervals
-    a_f = np.concatenate([np.linspace(0.0, 1.0, 2001) ** 2 * alpha_max])
+    has_coat = 0.0 < alpha0 < alpha_max
+    a_f = np.linspace(0.0, 1.0, 2001) ** 2 * alpha_max
+    if has_coat:
+        # a dense band on the coat edge: the table maps the clustered s-nodes back to
+        # alpha, and a sharp edge (gamma 200) clusters them finer than the xi^2 grid
+        band = alpha0 + np.linspace(-30.0, 30.0, 601) / gamma
+        a_f = np.union1d(a_f, band[(band > 0.0) & (band < alpha_max)])
     s_f = s_of_alpha(a_f)
     s_max = s_f[-1]
-    has_coat = 0.0 < alpha0 < alpha_max
     s_c = float(s_of_alpha(np.array([alpha0]))[0]) if has_coat else -1e9
     if has_coat:
         i = np.searchsorted(a_f, alpha0)
@@ -84,17 +121,12 @@ def adapted_nodes(s_of_alpha, alpha_max: float, alpha0: float, gamma: float, spe
         width = spec.edge_width * dsda / gamma
     else:
         width = 1.0
-    fun = lambda s: _monitor(s, s_c, width, spec)
+    amp = _edge_amplitude(gamma, spec)
+    fun = lambda s: _monitor(s, s_c, width, spec, amp)
     if not has_coat:
         s_nodes = _equidistribute(0.0, s_max, n, fun)
     else:
-        t = np.linspace(0.0, s_max, 20001)
-        m = fun(t)
-        cum = np.concatenate([[0.0], np.cumsum(0.5 * (m[1:] + m[:-1]) * np.diff(t))])
-        frac = np.interp(s_c, t, cum) / cum[-1]
-        n_in = int(np.clip(round(frac * n), 2, n - 2))
-        s_nodes = np.concatenate([_equidistribute(0.0, s_c, n_in, fun),
-                                  _equidistribute(s_c, s_max, n - n_in, fun)[1:]])
+        s_nodes, n_in = _split_at_edge(s_max, s_c, width, n, fun)
     alpha = np.interp(s_nodes, s_f, a_f)
     alpha[0], alpha[-1] = 0.0, alpha_max
     if has_coat:

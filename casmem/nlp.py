@@ -32,6 +32,7 @@ from .collocation import radau, lagrange_eval
 from .physics import coat_switch, band_switch, Dimensionless
 
 LOAD_TYPES = ("tip_pull", "coat_pull", "collar_pinch")
+AXIS_GUARD = 0.5      # R0 units: points beyond this arc length from the pole get x >= 0
 
 
 @dataclass(frozen=True)
@@ -234,6 +235,7 @@ class Problem:
             "ipopt.warm_start_bound_push": 1e-9,
             "ipopt.warm_start_mult_bound_push": 1e-9,
             "ipopt.mu_init": 1e-6,
+            "ipopt.mu_strategy": "adaptive",
             "print_time": False,
         }
         if ipopt_options:
@@ -241,6 +243,7 @@ class Problem:
                          for k, v in ipopt_options.items()})
         t0 = time.perf_counter()
         self.solver = ca.nlpsol("casmem", "ipopt", {"x": V, "p": P, "f": cost, "g": g_all}, opts)
+        self._symbols = (V, P, cost, g_all)     # for kkt_matrices (built on first use)
         # diagnostics: one Function for everything reported from a solution
         tip_h = ca.mtimes(Pf[0, :], ca.DM(Dfull[0, :]))[0] / DS[0]
         outs = [ALPHA, H, C, ca.MX(K) if not st.rigidity else K, helfrich, bending_h2, tension,
@@ -253,6 +256,7 @@ class Problem:
         # bounds: the edge values are fixed (psi = y = 0 at the edge), and arc
         # lengths stay positive: with ds < 0 the quadrature of the (positive)
         # bending energy turns negative and IPOPT can run off to E -> -inf.
+        # x >= 0 (the meridian may not cross the axis) is set per solve, see `solve`.
         lbx = -np.inf * np.ones(nv)
         ubx = np.inf * np.ones(nv)
         lbx[self.var_slices["ds"]] = 0.0
@@ -297,6 +301,18 @@ class Problem:
             return mu * coat_switch(alpha, p[ps["alpha0"]][0], p[ps["gamma"]][0]) * (y - t)
         band = band_switch(alpha, p[ps["band_start"]][0], p[ps["band_stop"]][0], p[ps["gamma"]][0])
         return mu * band * (x - t)
+
+    def kkt_matrices(self, w: np.ndarray, lam_g: np.ndarray, p: np.ndarray):
+        """(Hessian of the Lagrangian f + lam_g.g, constraint Jacobian) at (w, lam_g), as
+        scipy sparse matrices, and the mask of variables not fixed by their bounds."""
+        import scipy.sparse as sp
+        if not hasattr(self, "_kkt_fn"):
+            V, P, cost, g = self._symbols
+            lam = ca.MX.sym("lam", g.numel())
+            hess = ca.hessian(cost + ca.dot(lam, g), V)[0]
+            self._kkt_fn = ca.Function("kkt", [V, lam, P], [hess, ca.jacobian(g, V)])
+        H, J = (sp.csc_matrix(m.sparse()) for m in self._kkt_fn(w, lam_g, p))
+        return H, J, self._lbx != self._ubx
 
     def load_displacement(self, w: np.ndarray, p: np.ndarray) -> float:
         """The load's conjugate displacement G(w) (dimensionless) at any primal point."""
@@ -384,22 +400,50 @@ class Problem:
         w0[vs["y"]] = Y.ravel(order="F")
         w0[vs["psi"]] = PS.ravel(order="F")
         lam = np.zeros(self._ng)
-        S_old = sol.s[1:].reshape(N, d)       # rows: intervals, cols: points
-        for name in ("collocation_x", "collocation_y"):
+        # `sol` may come from another mesh (mesh refinement): read it with its own N, d
+        N_old, d_old = sol.alpha_nodes.size - 1, sol.degree
+        wq_old = radau(d_old)[4]
+        S_old = sol.s[1:].reshape(N_old, d_old)       # rows: intervals, cols: points
+        n_old = N_old * d_old
+        for i, name in enumerate(("collocation_x", "collocation_y")):
             sl = self.constraint_slices[name]
-            costate = sol.lam_g[sl].reshape(N, d, order="F") / wq[None, :]
+            old = sol.lam_g[i * n_old:(i + 1) * n_old]
+            costate = old.reshape(N_old, d_old, order="F") / wq_old[None, :]
             new = np.interp(S.ravel(), S_old.ravel(), costate.ravel()).reshape(N, d)
             lam[sl] = (new * wq[None, :]).ravel(order="F")
         sl = self.constraint_slices["area"]
-        lam[sl] = np.interp(nodes[1:], sol.alpha_nodes[1:], sol.lam_g[sl])
+        old_area = sol.lam_g[2 * n_old:2 * n_old + N_old]
+        lam[sl] = np.interp(nodes[1:], sol.alpha_nodes[1:], old_area)
         if "load" in self.constraint_slices:
             sl = self.constraint_slices["load"]
-            lam[sl] = sol.lam_g[sl]
-        return w0, lam, sol.lam_x.copy()
+            lam[sl] = sol.lam_g[2 * n_old + N_old:][:1]
+        if sol.lam_x.size == self._nv:
+            return w0, lam, sol.lam_x.copy()
+        # bound multipliers on another mesh: only the fixed edge values carry one
+        lam_x = np.zeros(self._nv)
+        for name in ("y", "psi"):
+            lam_x[self.var_slices[name].stop - 1] = sol.lam_x[N_old + (3 if name == "psi" else 2) * n_old]
+        return w0, lam, lam_x
+
+    def axis_guard(self, w0: np.ndarray) -> np.ndarray:
+        """Lower bounds with x >= 0 beyond an arc length AXIS_GUARD from the pole (in the start w0).
+
+        Without it the iterates of a big step (a fold jump, a cold start of a closed bud)
+        pass the neck through the axis and end in restoration failure (stress campaign,
+        scripts/stress.py). Points near the pole are left free: there x ~ s is tiny and
+        the barrier's multiplier mu/x would perturb the tension field by ~1e-8.
+        """
+        N, d = self.structure.intervals, self.structure.degree
+        ds = w0[self.var_slices["ds"]]
+        s_nodes = np.concatenate([[0.0], np.cumsum(ds)])
+        S = s_nodes[:-1, None] + ds[:, None] * self.tau[None, 1:]
+        lbx = self._lbx.copy()
+        lbx[self.var_slices["x"]] = np.where(S.ravel(order="F") > AXIS_GUARD, 0.0, -np.inf)
+        return lbx
 
     def solve(self, p: np.ndarray, w0: np.ndarray, lam_g0=None, lam_x0=None,
               dim: Optional[Dimensionless] = None) -> Solution:
-        kw = dict(x0=w0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=0.0, ubg=0.0)
+        kw = dict(x0=w0, p=p, lbx=self.axis_guard(w0), ubx=self._ubx, lbg=0.0, ubg=0.0)
         if lam_g0 is not None:
             kw["lam_g0"] = lam_g0
         if lam_x0 is not None:

@@ -87,12 +87,22 @@ def plot_run(run_dir) -> list[Path]:
     # tip curvature
     fig, ax = plt.subplots(figsize=(6, 4))
     H = _col(rows, "tip_curvature_per_nm")
-    ax.plot(x[ok], H[ok], ".-", label="converged")
+    unstable = np.array([r.get("branch") == "unstable" for r in rows])
+    if unstable.any():        # a traced curve: one line, stable and unstable points apart
+        ax.plot(x[ok], H[ok], "-", color="0.6", lw=0.8)
+        ax.plot(x[ok & ~unstable], H[ok & ~unstable], ".", color="tab:blue", label="stable")
+        ax.plot(x[ok & unstable], H[ok & unstable], ".", color="tab:red", label="unstable")
+    else:
+        ax.plot(x[ok], H[ok], ".-", label="converged")
     jump = np.array(["jump" in r.get("flag", "") for r in rows])
     if jump.any():
         ax.plot(x[jump], H[jump], "rx", ms=9, label="after a jump")
     for f in folds:
-        if f["parameter"] in ("coat.area", meta["config"]["scan"]["parameter"]):
+        if f.get("kind") == "traced":
+            ax.plot([f["value"]], [f["tip_curvature_per_nm"]], "ko", mfc="none", ms=9)
+            ax.annotate(f"fold {f['value']:.6g}", (f["value"], f["tip_curvature_per_nm"]),
+                        textcoords="offset points", xytext=(6, -12), fontsize=8)
+        elif f["parameter"] in ("coat.area", meta["config"]["scan"]["parameter"]):
             ax.plot([f["value_last_on_branch"]], [f["tip_curvature_before_per_nm"]], "ko", mfc="none", ms=9)
             ax.annotate("fold", (f["value_last_on_branch"], f["tip_curvature_before_per_nm"]),
                         textcoords="offset points", xytext=(6, -12))
@@ -149,4 +159,31 @@ def plot_run(run_dir) -> list[Path]:
     fig.savefig(p, dpi=130)
     plt.close(fig)
     written.append(p)
+
+    barriers = meta.get("barriers") or []
+    if barriers:
+        written.append(_plot_barrier(plt, run_dir, name, xlabel, barriers))
     return written
+
+
+def _plot_barrier(plt, run_dir, name, xlabel, barriers):
+    """Branch energies across the bistable range and the barrier from the open bud."""
+    v = np.array([b["value"] for b in barriers])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for key, ax, title in (("total", axes[0], "total energy (the minimized functional)"),
+                           ("bending_H2", axes[1], "$\int k H^2 dA$ (the paper's comparison)")):
+        for br, col in (("open", "tab:blue"), ("unstable", "tab:red"), ("closed", "tab:green")):
+            ax.plot(v, [b[f"{br}_{key}_kBT"] for b in barriers], "o-", color=col, ms=3, label=br)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("energy (k$_B$T)")
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=7)
+    tw = axes[0].twinx()
+    tw.plot(v, [b["barrier_total_kBT"] for b in barriers], "k--", lw=1)
+    tw.set_ylabel("barrier E(unstable) - E(open) (k$_B$T, dashed)")
+    fig.suptitle(f"{name}: branches in the bistable range", fontsize=9)
+    fig.tight_layout()
+    p = run_dir / "barrier.png"
+    fig.savefig(p, dpi=130)
+    plt.close(fig)
+    return p

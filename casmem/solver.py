@@ -37,9 +37,13 @@ class SceneSolver:
         """NLP parameters; the mesh follows the arc length of `warm` if given."""
         dim = scene.dimensionless()
         spec = scene.mesh_spec()
+        nodes = None
         if warm is not None and spec.adapt:
-            nodes = adapted_nodes(self.problem.s_of_alpha(warm), dim.alpha_max, dim.alpha0, dim.gamma, spec)
-        else:
+            try:
+                nodes = adapted_nodes(self.problem.s_of_alpha(warm), dim.alpha_max, dim.alpha0, dim.gamma, spec)
+            except ValueError:   # a degenerate previous shape: the flat-patch mesh still works
+                nodes = None
+        if nodes is None:
             nodes = material_nodes(dim.alpha_max, dim.alpha0, dim.gamma, spec)
         band = (0.0, 0.0)
         if self.structure.load is not None:

@@ -1,0 +1,78 @@
+"""Stability of a free equilibrium from the inertia of its KKT matrix (an independent check).
+
+At a KKT point of the free problem (no load), with H the Hessian of the Lagrangian and J
+the Jacobian of the equality constraints (both restricted to the variables that the bounds
+do not fix; the arc-length bounds ds >= 0 are inactive), the equilibrium is a strict local
+minimum iff H is positive definite on the null space of J. With J of full row rank m, by
+Sylvester's law of inertia (Gould 1985), that holds iff the KKT matrix [[H, J^T], [J, 0]]
+has exactly m negative eigenvalues; each extra negative eigenvalue is one unstable mode.
+The count comes from a dense LDL^T factorization (block diagonal D, counted exactly).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.linalg
+
+from .nlp import Solution
+from .scene import Scene
+from .solver import SceneSolver
+
+
+@dataclass(frozen=True)
+class Inertia:
+    positive: int
+    negative: int
+    zero: int
+    constraints: int
+
+    @property
+    def unstable_modes(self) -> int:
+        return self.negative - self.constraints
+
+    @property
+    def branch(self) -> str:
+        if self.zero:
+            return "singular"
+        return "stable" if self.unstable_modes == 0 else "unstable"
+
+
+def kkt_inertia(H, J, free, rel_zero: float = 1e-10) -> Inertia:
+    Hf = H[free][:, free].toarray()
+    Jf = J[:, free].toarray()
+    m = Jf.shape[0]
+    K = np.block([[Hf, Jf.T], [Jf, np.zeros((m, m))]])
+    _, D, _ = scipy.linalg.ldl(K)
+    ev = np.concatenate([np.linalg.eigvalsh(D[i:i + 2, i:i + 2]) if (i + 1 < len(D) and D[i, i + 1] != 0)
+                         else [D[i, i]] for i in _blocks(D)])
+    tol = rel_zero * np.max(np.abs(ev))
+    return Inertia(int(np.sum(ev > tol)), int(np.sum(ev < -tol)), int(np.sum(np.abs(ev) <= tol)), m)
+
+
+def _blocks(D):
+    """Start indices of the 1x1 and 2x2 diagonal blocks of D."""
+    i, out = 0, []
+    while i < len(D):
+        out.append(i)
+        i += 2 if (i + 1 < len(D) and D[i, i + 1] != 0) else 1
+    return out
+
+
+def free_inertia(scene: Scene, sol: Solution) -> Inertia:
+    """Inertia of the free problem's KKT matrix at `sol`.
+
+    `scene` is the unloaded scene; `sol` may come from a loaded NLP of the same mesh size
+    (the tracer's, where the load multiplier is ~0): every NLP shares the variables, and
+    the load's multiplier row is the last one, dropped here.
+    """
+    solver = SceneSolver(scene)
+    prob = solver.problem
+    p, _ = solver.parameters(scene)
+    p[prob.param_slices["alpha_nodes"]] = sol.alpha_nodes
+    lam = sol.lam_g[:prob.n_constraints]
+    H, J, free = prob.kkt_matrices(sol.w, lam, p)
+    return kkt_inertia(H, J, free)
+
+
+__all__ = ["Inertia", "kkt_inertia", "free_inertia", "replace"]

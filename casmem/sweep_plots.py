@@ -1,0 +1,126 @@
+"""Plots of a sweep: the (lambda0, C0) phase diagram with Ves = 1, and the cusp surface."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .plots import _col, _mpl, read_summary
+
+STYLE = {  # the paper's colours (Fig. 5): blue closed, green snapthrough, red open
+    "closed": dict(color="tab:blue", marker="o"),
+    "snapthrough": dict(color="tab:green", marker="s"),
+    "open": dict(color="tab:red", marker="^"),
+    "failed": dict(color="0.5", marker="x"),
+}
+
+
+def plot_sweep(out, cfg: dict, recs: list) -> list[Path]:
+    out = Path(out)
+    return [p for p in (phase_diagram(out, cfg, recs), cusp(out, recs)) if p is not None]
+
+
+def phase_diagram(out: Path, cfg: dict, recs: list) -> Path:
+    plt = _mpl()
+    k = cfg["membrane"]["bending_rigidity"]
+    fig, ax = plt.subplots(figsize=(8.0, 4.8), layout="constrained")
+    for cls, st in STYLE.items():
+        sel = [r for r in recs if r["classification"] == cls]
+        if sel:
+            ax.scatter([r["tension_pN_per_nm"] for r in sel], [r["spontaneous_curvature_per_nm"] for r in sel],
+                       s=55, label=f"{cls} ({len(sel)})", zorder=3, **st)
+    t = np.array([r["tension_pN_per_nm"] for r in recs])
+    lam = np.geomspace(t.min() / 1.5, t.max() * 1.5, 200)
+    for ves, ls, lab in ((1.0, "--", "Ves = 1"), (0.5, ":", "Ves = 0.5, 2"), (2.0, ":", None)):
+        # Ves = (C0/2) sqrt(k/lambda0)  ->  C0 = 2 Ves sqrt(lambda0/k)
+        ax.plot(lam, 2 * ves * np.sqrt(lam / k), "k" + ls, lw=1.2 if ves == 1 else 0.8, label=lab)
+    c = np.array([r["spontaneous_curvature_per_nm"] for r in recs])
+    pad = 0.06 * max(c.max() - c.min(), 1e-3)
+    ax.set_xscale("log")
+    ax.set_xlim(lam[0], lam[-1])
+    ax.set_ylim(c.min() - pad, c.max() + pad)
+    ax.set_xlabel(r"edge tension $\lambda_0$ (pN/nm)")
+    ax.set_ylabel(r"coat spontaneous curvature $C_0$ (1/nm)")
+    ax.set_title(f"coat growth: final shape (k = {k:g} pN nm)", fontsize=10)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    p = out / "phase_diagram.png"
+    fig.savefig(p, dpi=130)
+    plt.close(fig)
+    return p
+
+
+def _edges(v: np.ndarray, log: bool) -> np.ndarray:
+    if v.size == 1:
+        return np.array([v[0] / 1.5, v[0] * 1.5]) if log else np.array([v[0] - 0.5, v[0] + 0.5])
+    w = np.log(v) if log else v
+    mid = 0.5 * (w[1:] + w[:-1])
+    e = np.concatenate([[2 * w[0] - mid[0]], mid, [2 * w[-1] - mid[-1]]])
+    return np.exp(e) if log else e
+
+
+def cusp(out: Path, recs: list):
+    """H(0)/C0 over (coat area, lambda0), one panel per nonzero C0; folds marked."""
+    sel = [r for r in recs if r["spontaneous_curvature_per_nm"] != 0.0 and r["scan"]["parameter"] == "coat.area"]
+    if not sel:
+        return None
+    plt = _mpl()
+    c0s = sorted({r["spontaneous_curvature_per_nm"] for r in sel})
+    n = len(c0s)
+    ncol = min(3, n)
+    nrow = math.ceil(n / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.3 * ncol, 3.6 * nrow), squeeze=False, layout="constrained")
+    vmax = 1.0
+    panels = []
+    for c0 in c0s:
+        rs = sorted((r for r in sel if r["spontaneous_curvature_per_nm"] == c0), key=lambda r: r["tension_pN_per_nm"])
+        lo = min(min(r["scan"]["start"], r["scan"]["stop"]) for r in rs)
+        hi = max(max(r["scan"]["start"], r["scan"]["stop"]) for r in rs)
+        A = np.linspace(lo, hi, 240)
+        T = np.array([r["tension_pN_per_nm"] for r in rs])
+        Z = np.full((len(rs), A.size), np.nan)
+        for i, r in enumerate(rs):
+            try:
+                rows = read_summary(out / r["run_dir"])
+            except OSError:
+                continue
+            ok = np.array([row["status"] in ("ok", "acceptable") for row in rows], bool)
+            a, h = _col(rows, "coat_area_nm2")[ok], _col(rows, "tip_curvature_per_nm")[ok]
+            if a.size < 2:
+                continue
+            order = np.argsort(a, kind="stable")
+            z = np.interp(A, a[order], h[order] / c0)
+            z[(A < a.min()) | (A > a.max())] = np.nan
+            Z[i] = z
+        if np.isfinite(Z).any():
+            vmax = max(vmax, float(np.nanmax(Z)))
+        panels.append((c0, rs, A, T, Z))
+    mesh = None
+    for ax, (c0, rs, A, T, Z) in zip(axes.flat, panels):
+        mesh = ax.pcolormesh(_edges(A, False), _edges(T, True), np.ma.masked_invalid(Z),
+                             cmap="viridis", vmin=0.0, vmax=vmax, shading="flat")
+        for r in rs:
+            for f in r.get("folds", []):
+                if f.get("significant"):
+                    ax.plot(f["value_last_on_branch"], r["tension_pN_per_nm"], "w*", ms=9, mec="k", mew=0.5)
+            fin = r.get("final") or {}
+            if r["classification"] in ("closed", "snapthrough") and fin.get("coat_area_nm2"):
+                ax.plot(fin["coat_area_nm2"], r["tension_pN_per_nm"], "k|", ms=10, mew=1.5)
+        ax.set_yscale("log")
+        ax.set_title(f"C0 = {c0:.4g} 1/nm", fontsize=9)
+        ax.set_xlabel("coat area (nm$^2$)", fontsize=8)
+        ax.set_ylabel(r"$\lambda_0$ (pN/nm)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 3))
+        ax.xaxis.get_offset_text().set_fontsize(7)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    if mesh is not None:
+        cb = fig.colorbar(mesh, ax=axes.ravel().tolist(), shrink=0.8)
+        cb.set_label("H(0) / C0 (tip curvature)")
+    fig.suptitle("cusp surface: tip curvature over coat area and tension "
+                 "(white star: fold; black bar: neck closed; blank: past the stop)", fontsize=9)
+    p = out / "cusp.png"
+    fig.savefig(p, dpi=130)
+    plt.close(fig)
+    return p
