@@ -215,12 +215,12 @@ def ipopt_version() -> str:
             x = ca.MX.sym("x")
             s = ca.nlpsol("v", "ipopt", {"x": x, "f": x ** 2},
                           {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-                           "ipopt.output_file": out, "ipopt.file_print_level": 1})
+                           "ipopt.output_file": out, "ipopt.file_print_level": 5})   # the version line needs >= 5
             s(x0=1.0)
             text = open(out).read() if os.path.exists(out) else ""
         import re
-        m = re.search(r"Ipopt version ([0-9.]+)", text)
-        _IPOPT_VERSION = m.group(1) if m else "unknown"
+        m = re.search(r"Ipopt version ([0-9.]+)(, running with linear solver (\S+ [0-9.]+))?", text)
+        _IPOPT_VERSION = (m.group(1) + (f" ({m.group(3).rstrip('.')})" if m.group(3) else "")) if m else "unknown"
     return _IPOPT_VERSION
 
 

@@ -171,7 +171,7 @@ def _plot_barrier(plt, run_dir, name, xlabel, barriers):
     v = np.array([b["value"] for b in barriers])
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for key, ax, title in (("total", axes[0], "total energy (the minimized functional)"),
-                           ("bending_H2", axes[1], "$\int k H^2 dA$ (the paper's comparison)")):
+                           ("bending_H2", axes[1], r"$\int k H^2 dA$ (the paper's comparison)")):
         for br, col in (("open", "tab:blue"), ("unstable", "tab:red"), ("closed", "tab:green")):
             ax.plot(v, [b[f"{br}_{key}_kBT"] for b in barriers], "o-", color=col, ms=3, label=br)
         ax.set_xlabel(xlabel)

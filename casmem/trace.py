@@ -342,6 +342,7 @@ class Tracer:
         self.barriers = self.energy_barriers()
         if self.writer is not None:
             self.writer.meta["barriers"] = self.barriers
+            self.writer.meta["equal_energy_value"] = self.equal_energy()
             self.writer.meta["branch"] = ("stable / unstable: sign of d^2E*/dZ^2 at fixed " + self.par +
                                           ", Z the held displacement (coat mean height or collar "
                                           "mean radius); unknown: the stiffness solves failed")
@@ -441,6 +442,20 @@ class Tracer:
             cur.append(p)
         segs.append(cur)
         return segs
+
+    def equal_energy(self) -> Optional[float]:
+        """The value where the open and closed branches have equal total energy (None if
+        they do not cross in the bistable range)."""
+        rows = self.energy_barriers(n=201)
+        if not rows:
+            return None
+        d = np.array([r["open_total_kBT"] - r["closed_total_kBT"] for r in rows])
+        v = np.array([r["value"] for r in rows])
+        i = np.nonzero(np.diff(np.sign(d)))[0]
+        if not len(i):
+            return None
+        i = i[0]
+        return float(v[i] - d[i] * (v[i + 1] - v[i]) / (d[i + 1] - d[i]))
 
     def energy_barriers(self, n: int = 7) -> list:
         """Across the bistable range: energies of the open, unstable and closed branches.

@@ -1,6 +1,7 @@
 """Config validation messages, the commented default, and end-to-end CLI runs."""
 import csv
 import json
+import re
 import subprocess
 import sys
 
@@ -71,7 +72,7 @@ def test_run_writes_contract_outputs(tmp_path):
         assert col in rows[0]
     assert np.allclose([float(r["coat_area_nm2"]) for r in rows], [2000, 3000, 4000])
     assert meta["energy_convention"].startswith("W = k (H - C)^2")
-    assert meta["versions"]["casadi"] and meta["versions"]["ipopt"] != ""
+    assert meta["versions"]["casadi"] and re.match(r"\d+\.\d+", meta["versions"]["ipopt"]), meta["versions"]
     assert len(meta["steps"]) == 3 and meta["finished"]
     prof = np.load(out / "profiles.npz")
     assert prof["r_nm"].shape[0] == 3
