@@ -15,7 +15,7 @@ import shutil
 import numpy as np
 import pytest
 
-from casmem import check, config as cfgmod
+from casmem import check, config as cfgmod, meridian
 from casmem.cli import main
 from casmem.scene import Scene
 
@@ -109,7 +109,7 @@ def test_external_from_casmem_is_consistent(consistent, run_dir):
     assert abs(f(row, "dE_total_rel")) < 1e-5 and abs(f(row, "dE_helfrich_rel")) < 1e-5
     assert abs(f(row, "area_rel")) < 1e-6 and abs(f(row, "edge_height_nm")) < 1e-4
     assert abs(f(row, "dH0_rel")) < 1e-5
-    assert f(row, "force_balance_max_rel") < check.EXTERNAL_THRESHOLDS["force_balance_rel"]
+    assert f(row, "force_balance_max_rel") < meridian.EXTERNAL_THRESHOLDS["force_balance_rel"]
     # its energy against the run's own summary row (NLP quadrature vs spline reconstruction)
     last = rows_of(run_dir / "summary.csv")[-1]
     assert f(row, "energy_total_kBT") == pytest.approx(f(last, "energy_total_kBT"), rel=1e-5)
@@ -144,12 +144,12 @@ def test_sphere_cap_reconstruction_and_force_balance():
     H = 1.0 / R
     p_eq = -2.0 * (lam0 + k * H * H) * H
     area = 2 * math.pi * R * R * (1 - math.cos(math.pi / 3))
-    m = check.Meridian(r, z)
+    m = meridian.Meridian(r, z)
     assert m.noise < 1e-6
     for p, balanced in ((p_eq, True), (0.0, False)):
         sc = Scene(cfgmod.resolve({}, {"coat.spontaneous_curvature": 0.0, "membrane.tension": lam0,
                                        "membrane.pressure": p, "coat.area": 1000.0}))
-        rep = check.meridian_report(m, sc)
+        rep = meridian.meridian_report(m, sc)
         # measured: H(0) 3e-8 (the pole is the least accurate point), area 4e-16, energy 8e-13,
         # balanced residual 5e-11, unbalanced 0.33
         assert rep["H0_per_nm"] == pytest.approx(H, rel=1e-6)
@@ -167,8 +167,8 @@ def test_noise_estimate_on_a_circle():
     for sigma in (1e-3, 1e-2):
         e = rng.standard_normal(t.size) * sigma        # along the normal (the radius)
         r, z = (50 + e) * np.sin(t), -(50 + e) * np.cos(t)
-        assert check.normal_noise(r, z) == pytest.approx(sigma, rel=0.3)
-    assert check.normal_noise(50 * np.sin(t), -50 * np.cos(t)) < 1e-9
+        assert meridian.normal_noise(r, z) == pytest.approx(sigma, rel=0.3)
+    assert meridian.normal_noise(50 * np.sin(t), -50 * np.cos(t)) < 1e-9
 
 
 @pytest.mark.parametrize("text,note", [
@@ -180,7 +180,7 @@ def test_noise_estimate_on_a_circle():
 def test_csv_formats(tmp_path, text, note):
     p = tmp_path / "m.csv"
     p.write_text(text)
-    r, z, got = check.read_meridian_csv(p)
+    r, z, got = meridian.read_meridian_csv(p)
     assert note in got
     assert r[0] == 0.0 and np.all(np.diff(r) > 0) and len(r) == 12
     assert z[np.argmax(r)] == pytest.approx(-1.1 if note != "edge first" else 0.0)

@@ -1,0 +1,57 @@
+"""What both halves of `casmem check` share: the input error and the report files (check.csv
+and check.json, with provenance). casmem.check and casmem.meridian import from here, never the
+other way round.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+class CheckError(ValueError):
+    """Bad input to casmem check: the message says what is wrong (the CLI exits with 2)."""
+
+
+def _fmt(v):
+    if isinstance(v, (float, np.floating)):
+        return "" if not np.isfinite(v) else repr(float(v))
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def out_paths(out, default_dir: Path, stem: str = "check"):
+    """(csv path, json path) from --out (a .csv file, or a directory) or the default directory."""
+    if out:
+        p = Path(out)
+        if p.suffix.lower() == ".csv":
+            return p, p.with_suffix(".json")
+        return p / f"{stem}.csv", p / f"{stem}.json"
+    return default_dir / f"{stem}.csv", default_dir / f"{stem}.json"
+
+
+def write_report(rows: list, columns: list, meta: dict, csv_path: Path, json_path: Path) -> None:
+    """The rows (their `columns`) as CSV, and with `meta` as JSON."""
+    from .outputs import atomic_write
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n", extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: _fmt(r.get(k, "")) for k in columns})
+    atomic_write(csv_path, buf.getvalue().encode())
+    doc = dict(meta, rows=[{k: _fmt(r.get(k, "")) for k in columns} for r in rows])
+    atomic_write(json_path, json.dumps(doc, indent=1, default=str).encode())
+
+
+def provenance(**extra) -> dict:
+    from .outputs import versions
+    from .physics import ENERGY_CONVENTION
+    return dict(casmem_check=1, versions=versions(), energy_convention=ENERGY_CONVENTION,
+                created=time.strftime("%Y-%m-%dT%H:%M:%S%z"), **extra)
+
