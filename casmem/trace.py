@@ -152,6 +152,8 @@ class Tracer:
             v1 = v0 - f0 / slope
             if abs(v1 - v0) > self.dv_max:          # a secant step this long is not local
                 v1 = v0 + math.copysign(self.dv_max, v1 - v0)
+            if v1 == v0 or not math.isfinite(v1):     # F is at its noise floor here
+                return (v0, s0, slope, self.solves - n0, secs) if abs(f0) < 100 * FTOL else None
             s1 = self._solve(v1, s0, zc, control)
             secs += s1.seconds
             if not s1.converged:
@@ -244,6 +246,10 @@ class Tracer:
             return "collar_pinch"
         return None
 
+    def moving_forward(self) -> bool:
+        a, b = self.points[-2:] if len(self.points) > 1 else (None, None)
+        return a is not None and (b.value - a.value) * self.forward > 0
+
     def go_free(self) -> None:
         self.control = "free"
         if self.writer is not None:
@@ -260,6 +266,10 @@ class Tracer:
         self.solves += 1
         sol = self.free_solver.solve(self.scene.with_value(self.par, v), warm)
         if not sol.converged:
+            return None
+        # a jump in H(0) means the branch ended (a fold) and IPOPT landed on another one
+        h_scale = max(abs(last.solution.tip_curvature), 0.1 * abs(self.scene.dimensionless().c0))
+        if abs(sol.tip_curvature - last.solution.tip_curvature) > 0.05 * h_scale:
             return None
         return TracePoint(v, float("nan"), "free", sol, float("nan"), float("nan"), 1, sol.seconds)
 
@@ -285,8 +295,9 @@ class Tracer:
                     if pt is None:
                         dv *= 0.5
                         if dv < 1e-6 * self.dv_max:
-                            self.stopped_by = (f"free continuation failed beyond {self.par} = "
-                                               f"{self.points[-1].value:.8g}; try more scan.steps")
+                            self.stopped_by = (f"the stable branch cannot be followed beyond {self.par} = "
+                                               f"{self.points[-1].value:.8g} (a fold that no held "
+                                               f"displacement could pass?); try more mesh.intervals")
                             break
                         continue
                     self.emit(pt)
@@ -315,8 +326,8 @@ class Tracer:
                         if other and self.switch(other):
                             dz, fails = 0.25 * self.dz_max, 0
                             continue
-                        if self.folds and last.branch == "stable":
-                            self.go_free()
+                        if last.branch == "stable" and self.moving_forward():
+                            self.go_free()      # a stable branch needs no control
                             continue
                         self.stopped_by = (f"the traced branch cannot be continued beyond {self.par} = "
                                            f"{last.value:.8g} ({CONTROLS[self.control]} "
