@@ -124,7 +124,9 @@ def test_plain_continuation_brackets_the_traced_open_fold(traced):
     cont = Continuation(sc, progress=False).run()
     assert cont.folds, "plain continuation saw no fold"
     f = cont.folds[0]
-    assert f["value_last_on_branch"] <= tr.folds[0]["value"] <= f["value_first_after_jump"]
+    # slack 1e-6: both meshes adapt to their own warm starts, and the fold at 60 intervals
+    # is itself 2e-7 from the converged one (scripts/trace_convergence.py)
+    assert f["value_last_on_branch"] * (1 - 1e-6) <= tr.folds[0]["value"] <= f["value_first_after_jump"] * (1 + 1e-6)
 
 
 def test_fold_in_spontaneous_curvature():
