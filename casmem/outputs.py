@@ -378,14 +378,24 @@ class RunWriter:
         np.savez(b, **arrays)
         atomic_write(self.ckpt_dir / f"step_{step:05d}.npz", b.getvalue())
 
+    def _summary_csv(self) -> str:
+        """summary.csv text; rows are appended only, so each is formatted once."""
+        cache = getattr(self, "_csv_cache", None)
+        if cache is None or cache[0] is not self.rows or len(cache[1]) > len(self.rows):
+            buf = io.StringIO()
+            csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n").writeheader()
+            cache = self._csv_cache = (self.rows, [buf.getvalue()])
+        lines = cache[1]
+        for r in self.rows[len(lines) - 1:]:
+            buf = io.StringIO()
+            csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n").writerow(
+                {k: _fmt(v) for k, v in r.items()})
+            lines.append(buf.getvalue())
+        return "".join(lines)
+
     def flush(self, final: bool = False, status: str = "running", profiles: bool = True) -> None:
         self.dir.mkdir(parents=True, exist_ok=True)
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
-        w.writeheader()
-        for r in self.rows:
-            w.writerow({k: _fmt(v) for k, v in r.items()})
-        atomic_write(self.dir / "summary.csv", buf.getvalue().encode(), durable=final)
+        atomic_write(self.dir / "summary.csv", self._summary_csv().encode(), durable=final)
         if self.profiles and (profiles or final):
             arrays = {"step": np.array([p["step"] for p in self.profiles])}
             for key in self.profiles[0]:
