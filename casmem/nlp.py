@@ -243,6 +243,7 @@ class Problem:
                          for k, v in ipopt_options.items()})
         t0 = time.perf_counter()
         self.solver = ca.nlpsol("casmem", "ipopt", {"x": V, "p": P, "f": cost, "g": g_all}, opts)
+        self._opts, self._cold_solver = opts, None
         self._symbols = (V, P, cost, g_all)     # for kkt_matrices (built on first use)
         # diagnostics: one Function for everything reported from a solution
         tip_h = ca.mtimes(Pf[0, :], ca.DM(Dfull[0, :]))[0] / DS[0]
@@ -425,6 +426,18 @@ class Problem:
             lam_x[self.var_slices[name].stop - 1] = sol.lam_x[N_old + (3 if name == "psi" else 2) * n_old]
         return w0, lam, lam_x
 
+    def cold_solver(self):
+        """IPOPT with a cold-start barrier (mu_init 0.1, no warm-start init point), built on
+        first use, for flat starts that fail with the warm-start settings (mu_init 1e-6 sent
+        flat starts with pressure on big patches to z(0) ~ 1.8 um and max_iter, stress
+        campaign); from a cold barrier they converge in 5-10 iterations."""
+        if self._cold_solver is None:
+            V, P, cost, g_all = self._symbols
+            opts = dict(self._opts, **{"ipopt.warm_start_init_point": "no", "ipopt.mu_init": 0.1})
+            self._cold_solver = ca.nlpsol("casmem_cold", "ipopt",
+                                          {"x": V, "p": P, "f": cost, "g": g_all}, opts)
+        return self._cold_solver
+
     def axis_guard(self, w0: np.ndarray) -> np.ndarray:
         """Lower bounds with x >= 0 beyond an arc length AXIS_GUARD from the pole (in the start w0).
 
@@ -442,16 +455,18 @@ class Problem:
         return lbx
 
     def solve(self, p: np.ndarray, w0: np.ndarray, lam_g0=None, lam_x0=None,
-              dim: Optional[Dimensionless] = None) -> Solution:
+              dim: Optional[Dimensionless] = None, cold: bool = False) -> Solution:
+        """One IPOPT solve from w0 (and multipliers if given); cold=True: the cold-start barrier."""
         kw = dict(x0=w0, p=p, lbx=self.axis_guard(w0), ubx=self._ubx, lbg=0.0, ubg=0.0)
         if lam_g0 is not None:
             kw["lam_g0"] = lam_g0
         if lam_x0 is not None:
             kw["lam_x0"] = lam_x0
+        solver = self.cold_solver() if cold else self.solver
         t0 = time.perf_counter()
         try:
-            res = self.solver(**kw)
-            stats = self.solver.stats()
+            res = solver(**kw)
+            stats = solver.stats()
             rs = stats.get("return_status", "unknown")
             iters = int(stats.get("iter_count", -1))
             it = stats.get("iterations", {})

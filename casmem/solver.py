@@ -12,6 +12,37 @@ from .physics import area_to_alpha
 from .scene import Scene
 
 _PROBLEMS: dict = {}
+NECK_CLOSED_NM = 0.5   # a narrower neck has closed: the model (a surface without self-contact) ends
+
+
+def checked(scene: Scene, sol: Solution, warm: Optional[Solution] = None) -> Solution:
+    """A converged solution whose neck has closed is a failure that says so; a failure gets
+    a hint when the coat is larger than a closed bud or the start's neck nearly closed.
+
+    With the axis guard (nlp.AXIS_GUARD) IPOPT converges past closure to a meridian pinned on
+    the axis (stress campaign: lambda0 = 1e-4, C0 = 0.05 beyond 9,000 nm^2): a KKT point of the
+    discrete problem, not an equilibrium of the shape equations.
+    """
+    c0, area = scene.get("coat.spontaneous_curvature"), scene.get("coat.area")
+    closed_area = 4.0 * np.pi / c0 ** 2 if c0 > 0 else np.inf
+    R0 = scene.dimensionless().R0
+    hint = (f"; the coat ({area:.0f} nm^2) is larger than a closed bud (4 pi / C0^2 = "
+            f"{closed_area:.0f} nm^2): reduce coat.area" if area > closed_area else "")
+    warm_neck = warm.neck_radius() if warm is not None and warm.converged else None
+    if not sol.converged and warm_neck is not None and warm_neck * R0 < 2.0:
+        hint += (f"; the neck was already {warm_neck * R0:.2g} nm wide: the bud is pinching off, "
+                 f"stop the scan there (scan.stop_when.neck_radius_below)")
+    if sol.converged:
+        neck = sol.neck_radius()
+        if neck is None or neck * R0 >= NECK_CLOSED_NM:
+            return sol
+        return replace(sol, status="failed", message=(
+            f"the neck has closed (radius {neck * R0:.2g} nm < {NECK_CLOSED_NM:g} nm, the meridian "
+            f"touches the axis): stop the scan before it (scan.stop_when.neck_radius_below; the "
+            f"paper stops at 5 nm) or reduce coat.area" + hint))
+    if hint and hint not in sol.message:
+        return replace(sol, message=sol.message + hint)
+    return sol
 
 
 def problem_for(structure: Structure, ipopt_options: dict) -> Problem:
@@ -126,6 +157,9 @@ class SceneSolver:
                        message=f"{control} target {target_si:g} not met in {max_iter} secant steps")
 
     def _solve(self, scene: Scene, warm: Optional[Solution], load_target: Optional[float]) -> Solution:
+        return checked(scene, self._solve_raw(scene, warm, load_target), warm)
+
+    def _solve_raw(self, scene: Scene, warm: Optional[Solution], load_target: Optional[float]) -> Solution:
         if warm is not None and warm.converged:
             p, nodes = self.parameters(scene, load_target, warm)
             if scene.mesh_spec().adapt:
@@ -135,23 +169,50 @@ class SceneSolver:
         return self.first_solve(scene, p, nodes)
 
     def first_solve(self, scene: Scene, p, nodes) -> Solution:
-        """From the flat disk; if that fails, ramp C0 up from zero in a few steps."""
-        sol = self.problem.solve(p, self.problem.flat_guess(nodes))
+        """From the flat disk (warm-start barrier, then the cold-start one); if both fail, a
+        homotopy from the flat patch.
+
+        C0 and the pressure (what deforms the patch) are ramped up together in geometric
+        fractions, each stage warm-started from the last and bisected if it fails. A strong
+        pressure on a big patch (stress campaign: p = -8.8e-5 pN/nm^2 on 880 nm, a 620 nm
+        deep balloon) is out of reach of a direct solve at any max_iter, but not of the ramp.
+        """
+        flat = self.problem.flat_guess(nodes)
+        sol = self.problem.solve(p, flat)
         if sol.converged:
             return sol
-        c0 = scene.get("coat.spontaneous_curvature")
-        warm = None
-        total_secs, total_it = sol.seconds, max(sol.iterations, 0)
-        for frac in (0.25, 0.5, 0.75, 1.0):
-            sc = scene.with_value("coat.spontaneous_curvature", c0 * frac)
-            pp, _ = self.parameters(sc)
-            w0 = self.problem.flat_guess(nodes) if warm is None else warm.w
-            warm = self.problem.solve(pp, w0, None if warm is None else warm.lam_g,
-                                      None if warm is None else warm.lam_x)
-            total_secs += warm.seconds
-            total_it += max(warm.iterations, 0)
-            if not warm.converged:
-                return replace(warm, seconds=total_secs,
-                               message="no solution from the flat start even with a C0 ramp; "
-                                       "try a finer mesh or a smaller first scan value")
+        cold = self.problem.solve(p, flat, cold=True)       # the cold-start barrier
+        if cold.converged:
+            return replace(cold, seconds=sol.seconds + cold.seconds,
+                           iterations=max(sol.iterations, 0) + cold.iterations)
+        c0, pres = scene.get("coat.spontaneous_curvature"), scene.get("membrane.pressure")
+        sl = self.problem.param_slices["alpha_nodes"]
+
+        def params(f):
+            sc = scene.with_value("coat.spontaneous_curvature", c0 * f)
+            pp, _ = self.parameters(sc.with_value("membrane.pressure", pres * f))
+            pp[sl] = nodes
+            return pp
+        warm, done = None, 0.0
+        total_secs = sol.seconds + cold.seconds
+        total_it = max(sol.iterations, 0) + max(cold.iterations, 0)
+        todo, fails = [0.01, 0.03, 0.1, 0.3, 1.0], 0
+        while todo:
+            f = todo[0]
+            s = self.problem.solve(params(f), flat if warm is None else warm.w,
+                                   None if warm is None else warm.lam_g,
+                                   None if warm is None else warm.lam_x, cold=warm is None)
+            total_secs += s.seconds
+            total_it += max(s.iterations, 0)
+            if s.converged:
+                warm, done = s, f
+                todo.pop(0)
+                continue
+            fails += 1
+            if fails > 6:
+                return replace(s, seconds=total_secs, iterations=total_it, message=(
+                    f"no solution from the flat start, even ramping C0 and pressure (reached "
+                    f"{done:.3g} of them; IPOPT: {s.message}): try more mesh.intervals, a smaller "
+                    f"first scan value, or reach this scene by a scan from one that solves"))
+            todo.insert(0, 0.5 * (done + f))
         return replace(warm, seconds=total_secs, iterations=total_it)

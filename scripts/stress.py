@@ -8,9 +8,15 @@ and at most 0.6 of the patch area), at the neck-stop solution, and at every step
 each solution is judged by independent signals:
 
   kkt     IPOPT's final max(inf_pr, inf_du)                              ok if <= KKT_MAX
-  fi      first-integral (vertical force balance) residual |F|, beyond 5/gamma of the coat
-          edge (F is a pointwise derivative quantity, limited by the sharp edge itself),
-          relative to the largest of its terms over the patch              ok if <= FI_MAX
+  fi      first-integral (vertical force balance) residual |F| (casmem.bvp, L by finite
+          differences of the collocation values) outside the coat-edge band (5 tanh widths
+          and at least two intervals each side: F is a pointwise derivative quantity, which
+          no mesh resolves inside a sharp edge), relative to the largest of its terms over
+          the patch, without the outermost interval (one-sided differences). Its finite-
+          difference evaluation is only second order (measured: 4x smaller on 2N), which
+          leaves up to ~5e-3 at the default mesh where the solution itself is converged to
+          1e-7, so:                  ok if <= FI_MAX, or <= FI_MAX_FALLING and the 2N
+                                     solution's residual is at most half of it
   mesh    relative change of H(0), z(0) and E_total when the same solution is re-solved on
           twice the intervals (warm-started from it, so the branch is the same); floors
           5% of C0, 1 nm, 1 kBT                                            ok if <= MESH_MAX
@@ -48,6 +54,7 @@ import numpy as np
 
 KKT_MAX = 1e-8
 FI_MAX = 1e-3
+FI_MAX_FALLING = 1e-2   # ... or up to this if it falls >= 2x under mesh doubling (see `fi`)
 MESH_MAX = 5e-4      # the README's promise for the default mesh
 BVP_MAX = 1e-3
 NECK_STOP_NM = 5.0
@@ -119,7 +126,7 @@ def campaign_points(quick: bool = False, seed: int = 5):
         add("stiff", {"membrane.tension": t, "coat.bending_rigidity": 2400.0})
     # the paper's Fig. S3: coats up to 2.5e6 nm^2 at 0.2 pN/nm on a 1600 nm patch
     add("large", {"membrane.tension": 0.2, "membrane.patch_radius": 1600.0},
-        targets=(1e5, 1e6, 2.5e6), step=62500.0)
+        targets=(125000.0, 1e6, 2.5e6), step=62500.0)
     # all axes together: a Latin hypercube
     from scipy.stats import qmc
     u = qmc.LatinHypercube(d=8, seed=seed).random(40)
@@ -176,7 +183,14 @@ def first_integral(scene, sol):
     terms = np.abs(np.vstack([L * np.cos(psi), x * sp * (lam + k * (h - c) ** 2),
                               k * (h - c) * sp * (2 * x * h - sp), 0.5 * dim.pressure * x * x]))
     scale = max(float(terms.max()), 1e-12)
-    away = np.abs(a - dim.alpha0) > 5.0 / dim.gamma
+    # the edge band: 5 tanh widths, and at least the two intervals on each side of the edge
+    # node (when the tanh is narrower than an interval, no pointwise derivative resolves it)
+    an = sol.alpha_nodes
+    ie = int(np.argmin(np.abs(an - dim.alpha0)))
+    lo = min(an[max(ie - 2, 0)], dim.alpha0 - 5.0 / dim.gamma)
+    hi = max(an[min(ie + 2, an.size - 1)], dim.alpha0 + 5.0 / dim.gamma)
+    # and the outermost interval: a one-sided difference on the coarsest interval of the patch
+    away = ((a < lo) | (a > hi)) & (a < an[-2])
     return float(np.max(np.abs(F[away])) / scale), float(np.max(np.abs(F)) / scale)
 
 
@@ -231,8 +245,9 @@ def classify(row):
         reasons.append("IPOPT: acceptable level only")
     if not row["kkt"] <= KKT_MAX:
         reasons.append(f"kkt {row['kkt']:.1e}")
-    if not row["fi"] <= FI_MAX:
-        reasons.append(f"force balance {row['fi']:.1e}")
+    fi, fi2 = row["fi"], row.get("fi_2N", math.nan)
+    if not (fi <= FI_MAX or (fi <= FI_MAX_FALLING and fi2 <= 0.5 * fi)):
+        reasons.append(f"force balance {fi:.1e} (2N: {fi2:.1e})")
     if row["mesh_status"] not in ("ok", "acceptable"):
         reasons.append("mesh-doubled solve did not converge")
     else:
@@ -247,7 +262,7 @@ def classify(row):
 # ----------------------------------------------------------------------------- one point
 COLUMNS = ["id", "group", "tension", "c0", "sharpness", "patch", "k_ratio", "pressure", "mesh",
            "vesiculation", "target", "coat_area", "class", "reasons", "status", "ipopt_status",
-           "iterations", "kkt", "fi", "fi_all", "H0", "z0", "E_kBT", "neck_nm", "flag",
+           "iterations", "kkt", "fi", "fi_all", "fi_2N", "H0", "z0", "E_kBT", "neck_nm", "flag",
            "mesh_status", "mesh_dH", "mesh_dz", "mesh_dE", "bvp_status", "bvp_dH",
            "solve_seconds", "check_seconds", "point_seconds", "folds", "stopped_by", "message"]
 
@@ -285,10 +300,11 @@ def _run_point(pt, bvp, t0):
     for a in targets:
         hit = [s for s in steps if s.value is not None and abs(s.value - a) <= 1e-6 * a]
         picked.append((f"{a:.0f}", hit[-1] if hit else None, a))
+    at_target = {id(st) for _, st, _ in picked if st is not None}
     for s in steps:
         if "stop" in s.flag:
             picked.append(("neck_stop", s, s.value))
-        elif not s.solution.converged:
+        elif not s.solution.converged and id(s) not in at_target:
             picked.append((f"fail@{s.value:.0f}", s, s.value))
     stop_value = next((s.value for s in steps if "stop" in s.flag), None)
     rows = []
@@ -316,6 +332,8 @@ def _run_point(pt, bvp, t0):
             row["fi"], row["fi_all"] = first_integral(st.scene, sol)
             ms, dh, dz, de, _, s2 = mesh_doubling(st.scene, sol)
             row.update(mesh_status=ms, mesh_dH=dh, mesh_dz=dz, mesh_dE=de)
+            if s2 is not None:   # the residual's own (second-order) convergence
+                row["fi_2N"] = first_integral(st.scene, s2)[0]
             if bvp and (label == mid_label or label == "neck_stop"):
                 row["bvp_status"], row["bvp_dH"], _ = bvp_check(st.scene, sol, s2 or sol)
         row["check_seconds"] = time.perf_counter() - tc
@@ -338,9 +356,10 @@ def in_paper_range(row):
 
 
 def summary_markdown(rows, seconds):
-    lines = [f"Stress campaign: {len({r['id'] for r in rows})} points, {len(rows)} solutions, "
-             f"{seconds:.0f} s wall.", "",
-             f"Thresholds: kkt <= {KKT_MAX:g}, force balance <= {FI_MAX:g}, mesh doubling <= "
+    wall = "" if seconds != seconds else f", {seconds:.0f} s wall"
+    lines = [f"Stress campaign: {len({r['id'] for r in rows})} points, {len(rows)} solutions{wall}.", "",
+             f"Thresholds: kkt <= {KKT_MAX:g}, force balance <= {FI_MAX:g} (or <= {FI_MAX_FALLING:g} "
+             f"and halving on 2N), mesh doubling <= "
              f"{MESH_MAX:g}, BVP <= {BVP_MAX:g}.", "",
              "| group / region | ok | flagged | failed | closed |", "|---|---|---|---|---|"]
 
@@ -359,6 +378,14 @@ def summary_markdown(rows, seconds):
     line("**paper range** (p = 0, gamma 20, default mesh, k_coat <= 2400)",
          [r for r in rows if in_paper_range(r)])
     line("**all**", rows)
+    reasons = Counter()
+    for r in rows:
+        if r["class"] == "flagged":
+            for part in r["reasons"].split("; "):
+                reasons[part.split(" ")[0] if not part.startswith("mesh-doubled") else "mesh-doubled"] += 1
+    if reasons:
+        lines += ["", "Flag reasons (a solution may have several): " +
+                  ", ".join(f"{k} {v}" for k, v in reasons.most_common())]
     bad = [r for r in rows if r["class"] in ("failed", "flagged")]
     if bad:
         lines += ["", "Not ok:", ""]
@@ -386,14 +413,18 @@ def plot(rows, out):
     for ax, name in zip(axs, axes_groups):
         sub = [r for r in rows if r["group"] in (name, "base", "lhs")]
         for r in sub:
-            x = r[name] if name != "pressure" else np.sign(r[name]) * np.log10(1 + abs(r[name]) * 1e7)
+            x = r[name]
             lhs = r["group"] == "lhs"
             ax.scatter(x, r["coat_area"], c=COLORS[r["class"]], s=14 if lhs else 40,
                        marker="." if lhs else "o", alpha=0.6 if lhs else 1.0, edgecolors="none")
-        ax.set_title(name + (" (symlog: sign * log10(1 + |p| 1e7))" if name == "pressure" else ""),
-                     fontsize=9)
-        if AXES[name][1]:
+        ax.set_title(f"{name} ({AXES[name][0]})", fontsize=9)
+        if name == "pressure":
+            ax.set_xscale("symlog", linthresh=1e-6)
+        elif AXES[name][1]:
             ax.set_xscale("log")
+        if name == "mesh":
+            ax.set_xticks([30, 60, 120, 240, 480], ["30", "60", "120", "240", "480"])
+            ax.minorticks_off()
         ax.set_yscale("log")
         ax.set_ylabel("coat area (nm$^2$)", fontsize=8)
     for ax in axs[len(axes_groups):]:
@@ -407,25 +438,39 @@ def plot(rows, out):
     sub = [r for r in rows if r["group"] in ("map", "base")]
     if not sub:
         return
-    fig, ax = plt.subplots(figsize=(7.5, 5))
-    offs = {}
+    fig, ax = plt.subplots(figsize=(10, 5))
     for r in sub:
-        labels = sorted({q["target"] for q in sub if q["id"] == r["id"]})
-        i = labels.index(r["target"])
-        x = r["tension"] * 10 ** (0.06 * (i - (len(labels) - 1) / 2))
-        ax.scatter(x, r["c0"], c=COLORS[r["class"]], s=30, marker="os^Dv"[i % 5])
+        nums = sorted(float(q["target"]) for q in sub if q["id"] == r["id"] and _numeric(q["target"]))
+        if _numeric(r["target"]):
+            i, m = nums.index(float(r["target"])), "os^"[min(nums.index(float(r["target"])), 2)]
+        else:
+            i, m = 3, ("D" if r["target"] == "neck_stop" else "X")
+        x = r["tension"] * 10 ** (0.06 * (i - 1.5))
+        ax.scatter(x, r["c0"], c=COLORS[r["class"]], s=30, marker=m)
+    for m, lab in zip("os^DX", ("5,000 nm^2", "15,000", "25,000 (scaled by (0.02/C0)^2 above 0.02)",
+                               "neck stop (5 nm)", "failed step")):
+        ax.scatter([], [], c="k", marker=m, s=20, label=lab)
     ts = np.geomspace(1e-4, 1, 50)
     ax.plot(ts, 2 * np.sqrt(ts / K_BARE), "k--", lw=0.8, label="Ves = 1")
     ax.set_xscale("log")
+    ax.set_ylim(-0.003, 0.056)
     ax.set_xlabel("tension (pN/nm)")
     ax.set_ylabel("C0 (1/nm)")
     ax.set_title("tension x C0 (gamma 20, 400 nm patch): one marker per target coat area", fontsize=9)
     for k, c in COLORS.items():
         ax.scatter([], [], c=c, label=k)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(os.path.join(out, "stress_map.png"), dpi=110)
     plt.close(fig)
+
+
+def _numeric(label):
+    try:
+        float(label)
+        return True
+    except ValueError:
+        return False
 
 
 def write_csv(rows, path):
@@ -436,14 +481,41 @@ def write_csv(rows, path):
             w.writerow({k: r.get(k, "") for k in COLUMNS})
 
 
+def read_csv(path):
+    """stress.csv back into rows (numbers as floats, mesh as int)."""
+    rows = []
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            for k, v in r.items():
+                if k in ("id", "group", "target", "class", "reasons", "status", "ipopt_status",
+                         "flag", "mesh_status", "bvp_status", "stopped_by", "message"):
+                    continue
+                try:
+                    r[k] = float(v) if v != "" else math.nan
+                except ValueError:
+                    pass
+            r["mesh"] = int(r["mesh"])
+            rows.append(r)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="a dozen points (about 2 minutes)")
+    ap.add_argument("--quick", action="store_true", help="11 points (about 20 s)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--groups", default="", help="comma-separated groups to run (default all)")
     ap.add_argument("--no-bvp", action="store_true")
     ap.add_argument("--out", default=os.path.join(ROOT, "results", "stress"))
+    ap.add_argument("--replot", action="store_true", help="redo summary.md and plots from stress.csv")
     args = ap.parse_args(argv)
+    if args.replot:
+        rows = read_csv(os.path.join(args.out, "stress.csv"))
+        md = summary_markdown(rows, math.nan)
+        with open(os.path.join(args.out, "summary.md"), "w") as f:
+            f.write(md)
+        plot(rows, args.out)
+        print(md)
+        return
     try:
         os.nice(10)
     except OSError:

@@ -457,7 +457,7 @@ def valid_configs(draw):
         elif par == "membrane.patch_radius":
             s0 = flat.get("load.band_start")
             need = max(coat, (coat if s0 is None else s0) + (width or 0.0))   # coat and band inside
-            lo, hi = (math.sqrt(need / math.pi) * 1.01 + 1e-3, 1e4)
+            lo, hi = (max(math.sqrt(need / math.pi) * 1.01 + 1e-3, spec.lo), spec.hi)
         elif par == "load.band_start":
             lo, hi = (0.0, 0.9 * (patch - width))
         elif par == "load.band_width":
