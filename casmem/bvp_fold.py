@@ -1,7 +1,11 @@
 """Snapthrough folds from the shape equations: prescribe H(0), solve for the coat area.
 
 Along the equilibrium family of coat growth at intermediate tension the coat area A turns
-back twice (an S-curve in the (A, H(0)) plane), while the tip curvature H(0) is monotone. The
+back twice (an S-curve in the (A, H(0)) plane), while the tip curvature H(0) rises
+monotonically from the open branch through both folds. It turns back itself only a little
+past the closed fold: at 0.02 pN/nm, dA/dH(0) grows without bound near H(0) = 0.02784 1/nm
+(A ~ 17,650 nm^2, 0.00036 1/nm past the fold), and at H(0) = 0.02776 a second solution with
+A = 17,973 nm^2 exists besides the closed-branch one at 17,453 nm^2. The
 paper located the folds with bvp4c by swapping roles: H(0) is prescribed and the coat area is
 an unknown. This module does exactly that with the shape BVP of `casmem.bvp`, independently
 of the collocation NLP:
@@ -20,11 +24,23 @@ of the collocation NLP:
   Brent (scipy minimize_scalar), every solve warm-started from the nearest solved h0.
 * `walk_tip_curvature(dim, guess, h0_values)`: step h0 along the branch (to find brackets).
 
-Warm starts. The coat edge is sharp (gamma = 20: 1/20 in alpha), and h follows the step of
-c there. A guess from a solution at another coat area is mapped to the predicted alpha0 by a
-piecewise-linear map of the material coordinate ([0, a_old] -> [0, a_new],
-[a_old, a_max] -> [a_new, a_max]), which moves the coat-edge features with it, and the initial
-solve_bvp mesh is clustered at the predicted edge. solve_bvp then refines.
+Moving coat edge. The coat edge is sharp (gamma = 20: 1/20 in alpha) and h follows the step
+of c there, so a solve_bvp mesh adapted to one alpha0 is wrong for another, and Newton on
+the unknown alpha0 then fails (solve_bvp inserts nodes at the old edge until max_nodes).
+solve_bvp therefore works in a computational coordinate sigma (`EdgeMap`) in which the coat
+edge stays where the guess had it, at sigma0 = sqrt(2 alpha0_guess): s = sigma + D b(sigma),
+D = sqrt(2 alpha0) - sigma0, with a smooth bump b (b(sigma0) = 1, b'(sigma0) = 0, b = 0 at
+the patch edge, O(sigma^2) at the pole). The equations are casmem.bvp's times ds/dsigma.
+A guess at another coat area is thereby also moved to the predicted alpha0 consistently.
+
+Meshes along a walk. solve_bvp only inserts nodes, so the guess's mesh is thinned, and
+nearly coincident nodes are removed from the initial mesh (`_merged_mesh`): a pair 1e-9
+apart reads as a large round-off residual and makes the mesh explode.
+
+Measured (scripts/bvp_folds.py, lambda0 = 0.02 pN/nm, C0 = 0.02 1/nm, 400 nm patch): open
+fold A = 20,084.2378 nm^2 at H(0) = 0.0196837 1/nm, closed fold A = 17,375.9771 nm^2 at
+H(0) = 0.0274815 1/nm (natural edge), both stable to < 2e-10 relative from solve_bvp tol 1e-8
+to 1e-10, 1e-8 from the energy minimizer's branch tracer.
 """
 from __future__ import annotations
 
@@ -37,12 +53,11 @@ import numpy as np
 from scipy.integrate import solve_bvp
 from scipy.optimize import minimize_scalar
 
-from .bvp import (BVPResult, _initial_mesh, _pole_taylor, energies_from_solution,
-                  first_integral_residual, pole_series, shape_rhs)
+from .bvp import BVPResult, _pole_taylor, first_integral_residual, pole_series, shape_rhs
 from .physics import Dimensionless, KBT_PN_NM, alpha_to_area
 
-__all__ = ["AreaResult", "solve_area_for_tip_curvature", "guess_from_result", "remap_guess",
-           "walk_tip_curvature", "locate_fold", "energies_kBT"]
+__all__ = ["AreaResult", "EdgeMap", "solve_area_for_tip_curvature", "guess_from_result",
+           "walk_tip_curvature", "narrow_bracket", "locate_fold", "FoldSolveError", "energies_kBT"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,13 +66,14 @@ class AreaResult:
 
     alpha0: coat area / (2 pi R0^2); coat_area_nm2 the same in nm^2; dim: the scene with that
     alpha0; bvp: the solution (arrays over alpha starting at the pole, energies with that
-    alpha0, the tip values; bvp.tip_curvature is the prescribed h0).
+    alpha0, the tip values; bvp.tip_curvature is the prescribed h0); bvp_tol: solve_bvp's tol.
     """
     h0: float
     alpha0: float
     coat_area_nm2: float
     dim: Dimensionless
     bvp: BVPResult
+    bvp_tol: float = float("nan")
 
     @property
     def status(self) -> int:
@@ -76,30 +92,31 @@ class AreaResult:
         return self.h0 / self.dim.R0
 
 
-def guess_from_result(r) -> dict:
-    """A guess dict (alpha, x, y, psi, h, lam, L and the scene's alpha0) from a BVPResult or an
-    AreaResult."""
+def guess_from_result(r, alpha=None) -> dict:
+    """A guess dict (alpha, x, y, psi, h, lam, L and, for an AreaResult, its alpha0) from a
+    BVPResult or an AreaResult: its own nodes, or (alpha given, increasing, from 0 or more)
+    the solution's interpolant at those material areas.
+
+    Resampling matters when the guess goes to casmem.bvp.solve_shape_bvp: that merges the
+    guess's nodes with its own grid and drops only pairs closer than 1e-9, and nodes of a
+    solve_bvp mesh moved by the edge map land 1e-9..1e-6 from such grid nodes, which makes
+    solve_bvp's mesh explode (see `_merged_mesh`).
+    """
     b = r.bvp if isinstance(r, AreaResult) else r
-    g = dict(alpha=b.alpha, x=b.x, y=b.y, psi=b.psi, h=b.h, lam=b.lam, L=b.L)
+    if alpha is None:
+        g = dict(alpha=b.alpha, x=b.x, y=b.y, psi=b.psi, h=b.h, lam=b.lam, L=b.L)
+    else:
+        a = np.asarray(alpha, float)
+        s = np.sqrt(2.0 * a)
+        inner = s < b.s_eps
+        Y = np.empty((6, len(a)))
+        Y[:, ~inner] = b.sol(s[~inner])
+        for i, v in enumerate((b.x, b.y, b.psi, b.h, b.L, b.lam)):   # the pole piece: linear
+            Y[i, inner] = np.interp(a[inner], b.alpha, v)
+        g = dict(alpha=a, x=Y[0], y=Y[1], psi=Y[2], h=Y[3], L=Y[4], lam=Y[5])
     if isinstance(r, AreaResult):
         g["alpha0"] = r.alpha0
     return g
-
-
-def remap_guess(guess: dict, alpha0_old: float, alpha0_new: float, alpha_max: float) -> dict:
-    """Move a guess's coat edge from alpha0_old to alpha0_new by the piecewise-linear map of the
-    material coordinate that fixes the pole and the patch edge. The fields keep their values at
-    the mapped points (so the step of h at the coat edge moves with it)."""
-    a = np.asarray(guess["alpha"], float)
-    if alpha0_old == alpha0_new:
-        return dict(guess, alpha0=alpha0_new)
-    lo = a <= alpha0_old
-    an = np.empty_like(a)
-    an[lo] = a[lo] * (alpha0_new / alpha0_old)
-    an[~lo] = alpha0_new + (a[~lo] - alpha0_old) * ((alpha_max - alpha0_new) / (alpha_max - alpha0_old))
-    an[-1] = alpha_max
-    out = dict(guess, alpha=an, alpha0=alpha0_new)
-    return out
 
 
 def energies_kBT(energies: dict, dim: Dimensionless, kbt: float = KBT_PN_NM) -> dict:
@@ -109,18 +126,153 @@ def energies_kBT(energies: dict, dim: Dimensionless, kbt: float = KBT_PN_NM) -> 
 
 
 # ----------------------------------------------------------------------------- the solve
+class EdgeMap:
+    """A smooth monotone map of the computational coordinate sigma onto s = sqrt(2 alpha) that
+    moves the coat edge with the unknown coat area:
+
+        s(sigma) = sigma + D b(sigma),   D = sqrt(2 alpha0) - sigma0,
+        b(sigma) = (sigma / sigma0)^m ((S - sigma) / (S - sigma0))^n,  n = m (S - sigma0) / sigma0,
+
+    with sigma0 = sqrt(2 alpha0_ref) (the coat edge of the guess) and S = sqrt(2 alpha_max).
+    b(sigma0) = 1 and b'(sigma0) = 0, so near the coat edge the map is a translation by D that
+    puts the edge at sigma = sigma0 whatever alpha0 is, and b = 0 at the patch edge (s = S) and
+    b = O(sigma^2) at the pole (s = sigma + O(sigma^2 D)). solve_bvp's mesh in sigma therefore
+    stays resolved at the coat edge while alpha0 changes during Newton.
+    """
+
+    def __init__(self, alpha0_ref: float, alpha_max: float, m: float = 2.0):
+        self.sigma0 = math.sqrt(2.0 * alpha0_ref)
+        self.S = math.sqrt(2.0 * alpha_max)
+        self.m = m
+        self.n = m * (self.S - self.sigma0) / self.sigma0
+
+    def D(self, alpha0):
+        return math.sqrt(2.0 * max(float(alpha0), 0.0)) - self.sigma0
+
+    def b(self, sig):
+        sig = np.asarray(sig, float)
+        u = np.clip(sig / self.sigma0, 0.0, None)
+        v = np.clip((self.S - sig) / (self.S - self.sigma0), 0.0, None)
+        return u ** self.m * v ** self.n
+
+    def db(self, sig):
+        sig = np.asarray(sig, float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = self.b(sig) * (self.m / sig - self.n / (self.S - sig))
+        return np.where(np.isfinite(d), d, 0.0)
+
+    def s(self, sig, alpha0):
+        return sig + self.D(alpha0) * self.b(sig)
+
+    def ds(self, sig, alpha0):
+        return 1.0 + self.D(alpha0) * self.db(sig)
+
+    def min_slope(self, alpha0) -> float:
+        g = np.linspace(0.0, self.S, 4001)
+        return float(np.min(self.ds(g, alpha0)))
+
+    def sigma(self, s, alpha0):
+        """The inverse map (Newton from sigma = s)."""
+        s = np.asarray(s, float)
+        g = s.copy()
+        for _ in range(50):
+            r = self.s(g, alpha0) - s
+            g = g - r / self.ds(g, alpha0)
+            if np.max(np.abs(r), initial=0.0) < 1e-15 * self.S:
+                break
+        return g
+
+
+class SolutionInS:
+    """solve_bvp's solution (a function of sigma) as a function of s, like casmem.bvp's sol."""
+
+    def __init__(self, sol, emap: EdgeMap, alpha0: float):
+        self.sol_sigma, self.emap, self.alpha0 = sol, emap, alpha0
+
+    def __call__(self, s):
+        return self.sol_sigma(self.emap.sigma(s, self.alpha0))
+
+
+def _energies_sigma(sol, sig_nodes, emap, dim, s_a, h0, x_edge, npts=5):
+    """casmem.bvp.energies_from_solution, integrated in sigma (ds = s'(sigma) dsigma)."""
+    g, w = np.polynomial.legendre.leggauss(npts)
+    a_, b_ = sig_nodes[:-1], sig_nodes[1:]
+    mid, half = 0.5 * (a_ + b_), 0.5 * (b_ - a_)
+    sq = (mid[:, None] + half[:, None] * g[None, :]).ravel()
+    Y = sol(sq)
+    s = emap.s(sq, dim.alpha0)
+    jac = emap.ds(sq, dim.alpha0)
+    al = 0.5 * s * s
+
+    def integral(vals):
+        return float(np.sum(half * ((vals * jac).reshape(len(a_), npts) @ w)))
+
+    a0 = 0.5 * s_a ** 2
+    c0p, k0p = float(dim.c(0.0)), float(dim.k(0.0))
+    helfrich = integral(dim.k(al) * (Y[3] - dim.c(al)) ** 2 * s) + k0p * (h0 - c0p) ** 2 * a0
+    bending = integral(dim.k(al) * Y[3] ** 2 * s) + k0p * h0 ** 2 * a0
+    tension = dim.lam0 * (dim.alpha_max - 0.5 * x_edge ** 2)
+    pressure = 0.0
+    if dim.pressure != 0.0:
+        pressure = 0.5 * dim.pressure * (integral(Y[0] * np.sin(Y[2]) * s) + h0 * s_a ** 4 / 4.0)
+    return dict(helfrich=helfrich, bending_H2=bending, tension=tension, pressure=pressure,
+                total=helfrich + tension + pressure)
+
+
+def _merged_mesh(dim, s_guess, s_eps, s_max, band_nodes=97, uniform_nodes=200, min_gap=1e-5):
+    """The guess's nodes, plus casmem.bvp's coat-edge band and a uniform grid where the guess's
+    mesh is coarser than they are (a node of theirs is added only if it is farther than half
+    their own spacing from every guess node), with nearly coincident nodes removed.
+
+    Two reasons. (1) An adapted guess mesh (a previous BVP solution) already resolves the coat
+    edge: adding the band again at every step of a walk piles up nodes. (2) Nearly coincident
+    nodes must not survive: solve_bvp's residual on an interval of length h carries a
+    round-off of order eps |y| / h, so a pair 1e-9 apart (a node of the previous solution,
+    moved by the edge map, next to the same grid node added again) reads as a large residual,
+    and the node insertion that follows only makes the interval shorter: the mesh then
+    explodes to max_nodes without converging.
+    """
+    s0 = math.sqrt(2.0 * dim.alpha0)
+    width = 1.0 / (dim.gamma * s0)     # tanh width in s
+    band = s0 + width * np.linspace(-12.0, 12.0, band_nodes)
+    uni = np.linspace(s_eps, s_max, uniform_nodes)
+    base = np.unique(np.concatenate([[s_eps, s_max], s_guess]))
+    base = base[(base >= s_eps) & (base <= s_max)]
+    parts = [base]
+    for extra, spacing in ((band, 24.0 * width / (band_nodes - 1)), (uni, uni[1] - uni[0])):
+        extra = extra[(extra > s_eps) & (extra < s_max)]
+        j = np.clip(np.searchsorted(base, extra), 1, len(base) - 1)
+        gap = np.minimum(np.abs(extra - base[j - 1]), np.abs(base[j] - extra))
+        parts.append(extra[gap > max(0.5 * spacing, min_gap)])
+    mesh = np.unique(np.concatenate(parts))
+    keep = [0]
+    for i in range(1, len(mesh)):           # drop any remaining close pair
+        if mesh[i] - mesh[keep[-1]] > min_gap:
+            keep.append(i)
+    mesh = mesh[keep]
+    mesh[0], mesh[-1] = s_eps, s_max
+    return mesh
+
+
 def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edge: str = "natural",
                                  tol: float = 1e-8, alpha0_guess: Optional[float] = None,
-                                 max_nodes: int = 200000, s_eps: float = 1e-3,
+                                 max_nodes: int = 200000, mesh_nodes: int = 1500, s_eps: float = 1e-3,
                                  series_order: int = 3, verbose: int = 0) -> AreaResult:
     """The shape BVP of `casmem.bvp` with h(0) = h0 prescribed and the coat area unknown.
 
     dim: the scene (its alpha0 is only the default start for the coat area); guess: dict of
     arrays over the material area (alpha increasing up to alpha_max; x, y, psi, h, lam;
     optional L; optional 'alpha0', the coat area the guess was computed at, default
-    dim.alpha0). alpha0_guess: the coat area to start from (default: the guess's); the guess is
-    remapped to it (`remap_guess`). h0 = H(0) R0. edge: "natural" or "paper" (as in
-    solve_shape_bvp). tol: solve_bvp's tol and bc_tol.
+    dim.alpha0). alpha0_guess: the coat area to start from (default: the guess's). h0 = H(0) R0.
+    edge: "natural" or "paper" (as in solve_shape_bvp). tol: solve_bvp's tol and bc_tol.
+    mesh_nodes: the guess's nodes are thinned to at most this many for the initial mesh
+    (solve_bvp only inserts nodes, so they would pile up along a walk).
+
+    solve_bvp works in the coordinate sigma of `EdgeMap` (reference: the guess's alpha0), in
+    which the coat edge does not move with the unknown alpha0; the equations are those of
+    casmem.bvp (shape_rhs, pole_series) times ds/dsigma. The pole conditions are imposed at
+    sigma = s_eps, i.e. at s = s(s_eps; alpha0) (= s_eps to O(s_eps^2 |D|)). The returned arrays
+    are over alpha = s^2 / 2 as in casmem.bvp; bvp.sol takes s.
     """
     if edge not in ("natural", "paper"):
         raise ValueError("edge must be 'natural' or 'paper'")
@@ -130,10 +282,11 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     a_start = a_guess if alpha0_guess is None else float(alpha0_guess)
     if not 0.0 < a_start < dim.alpha_max:
         raise ValueError(f"coat area alpha0 = {a_start:g} outside (0, alpha_max = {dim.alpha_max:g})")
-    if a_start != a_guess:
-        guess = remap_guess(guess, a_guess, a_start, dim.alpha_max)
-    dim_s = replace(dim, alpha0=a_start)
-    s_max = math.sqrt(2.0 * dim.alpha_max)
+    emap = EdgeMap(a_guess, dim.alpha_max)
+    if emap.min_slope(a_start) < 0.2:
+        raise ValueError(f"alpha0 = {a_start:g} too far from the guess's {a_guess:g} for one solve")
+    dim_g = replace(dim, alpha0=a_guess)
+    s_max = emap.S
     ag = np.asarray(guess["alpha"], float)
     keep = np.concatenate([[True], np.diff(ag) > 0])
     ag = ag[keep]
@@ -141,17 +294,24 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     if "L" in guess:
         Lg = np.asarray(guess["L"], float)[keep]
     else:
-        Lg = xg * xg * np.gradient(dim_s.k(ag) * (hg - dim_s.c(ag)), ag, edge_order=2)
+        Lg = xg * xg * np.gradient(dim_g.k(ag) * (hg - dim_g.c(ag)), ag, edge_order=2)
     s_g = np.sqrt(2.0 * ag)
 
-    mesh = _initial_mesh(dim_s, s_g, s_eps, s_max, 97)
+    # the initial mesh in sigma: the guess's nodes (an adapted mesh when the guess is a BVP
+    # solution, and sigma = s for the guess's own coat area), thinned to at most mesh_nodes
+    s_m = s_g
+    if len(s_m) > mesh_nodes:
+        s_m = s_m[np.unique(np.round(np.linspace(0, len(s_m) - 1, mesh_nodes)).astype(int))]
+    mesh = _merged_mesh(dim_g, s_m, s_eps, s_max)
+    # the initial iterate: the guess at sigma (i.e. the guess moved by the map to a_start)
     Y0 = np.vstack([np.interp(mesh, s_g, v) for v in (xg, yg, pg, hg, Lg, lg)])
     Y0[0] = np.maximum(Y0[0], 0.5 * mesh)       # keep x > 0 near the pole
     P0 = np.array([yg[0], lg[0], a_start])       # unknowns: y0, l0, alpha0
+    dim_s = replace(dim, alpha0=a_start)
     near = mesh < min(0.05, 0.5 * math.sqrt(2.0 * a_start))
     if np.any(near):
-        Y0[:, near] = pole_series(mesh[near], h0, P0[0], P0[1], dim.pressure, *_pole_taylor(dim_s),
-                                  order=series_order)
+        Y0[:, near] = pole_series(emap.s(mesh[near], a_start), h0, P0[0], P0[1], dim.pressure,
+                                  *_pole_taylor(dim_s), order=series_order)
 
     cache = {}
 
@@ -164,12 +324,14 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
             d = cache[a0] = replace(dim, alpha0=a0)
         return d
 
-    def fun(s, Y, P):
-        return shape_rhs(s, Y, scene(P[2]))
+    def fun(sig, Y, P):
+        a0 = P[2]
+        return shape_rhs(emap.s(sig, a0), Y, scene(a0)) * emap.ds(sig, a0)
 
     def bc(Ya, Yb, P):
         d = scene(P[2])
-        ser = pole_series(s_eps, h0, P[0], P[1], d.pressure, *_pole_taylor(d), order=series_order)
+        s_a = float(emap.s(s_eps, P[2]))
+        ser = pole_series(s_a, h0, P[0], P[1], d.pressure, *_pole_taylor(d), order=series_order)
         a_e = d.alpha_max
         lam_edge = d.lam0
         if edge == "natural":
@@ -180,9 +342,11 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
                     bc_tol=tol)
     y0, l0, a0 = (float(v) for v in res.p)
     dim_f = replace(dim, alpha0=a0)
-    s_n, Yn = res.x, res.y
+    sig_n, Yn = res.x, res.y
+    s_n = emap.s(sig_n, a0)
+    s_a = float(s_n[0])
     x_edge = float(Yn[0, -1])
-    en = energies_from_solution(res.sol, s_n, dim_f, s_eps, h0, x_edge)
+    en = _energies_sigma(res.sol, sig_n, emap, dim_f, s_a, h0, x_edge)
     alpha = np.concatenate([[0.0], 0.5 * s_n ** 2])
     x = np.concatenate([[0.0], Yn[0]])
     y = np.concatenate([[y0], Yn[1]])
@@ -195,19 +359,27 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
                   psi=psi, h=h, lam=lam, L=L, tip_curvature=h0, tip_height=y0, tip_tension=l0,
                   edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),
                   edge_tension=float(Yn[5, -1]), energies=en,
-                  first_integral_max=float(np.max(np.abs(F))), n_nodes=int(len(s_n)),
-                  seconds=time.perf_counter() - t_start, edge=edge, s_eps=s_eps, sol=res.sol)
-    return AreaResult(h0=h0, alpha0=a0, coat_area_nm2=alpha_to_area(a0, dim.R0), dim=dim_f, bvp=b)
+                  first_integral_max=float(np.max(np.abs(F))), n_nodes=int(len(sig_n)),
+                  seconds=time.perf_counter() - t_start, edge=edge, s_eps=s_a,
+                  sol=SolutionInS(res.sol, emap, a0))
+    return AreaResult(h0=h0, alpha0=a0, coat_area_nm2=alpha_to_area(a0, dim.R0), dim=dim_f, bvp=b,
+                      bvp_tol=tol)
 
 
 # ----------------------------------------------------------------------------- along the branch
+class FoldSolveError(RuntimeError):
+    """locate_fold could not solve the BVP on its bracket (e.g. tol below solve_bvp's reach)."""
+
+
 class _Bank:
-    """Solved points (h0 -> AreaResult), for warm starts from the nearest h0 and a linear
-    prediction of the coat area from the two nearest."""
+    """Solved points (h0 -> AreaResult) of one (edge, tol) setting, plus warm-start-only
+    points (e.g. from another tol): warm starts come from the nearest h0 of either, the
+    start of the coat area is the linear prediction from the two nearest."""
 
     def __init__(self, dim, edge, tol, solve_kw):
         self.dim, self.edge, self.tol, self.kw = dim, edge, tol, solve_kw
         self.pts: dict = {}
+        self.warm: dict = {}
         self.seed: Optional[dict] = None
         self.solves = 0
 
@@ -215,19 +387,20 @@ class _Bank:
         self.pts[r.h0] = r
 
     def guess_for(self, h0):
-        if not self.pts:
+        pool = dict(self.warm)
+        pool.update(self.pts)
+        if not pool:
             return self.seed, None
-        hs = np.array(sorted(self.pts))
+        hs = np.array(sorted(pool))
         order = np.argsort(np.abs(hs - h0))
-        a = self.pts[hs[order[0]]]
+        a = pool[hs[order[0]]]
         pred = a.alpha0
         if len(hs) >= 2:
-            b = self.pts[hs[order[1]]]
-            if b.h0 != a.h0:
-                pred = a.alpha0 + (b.alpha0 - a.alpha0) / (b.h0 - a.h0) * (h0 - a.h0)
-                # a prediction is only a start; keep it within a tanh width or two of the nearest
-                lim = 2.0 / self.dim.gamma
-                pred = min(max(pred, a.alpha0 - lim), a.alpha0 + lim)
+            b = pool[hs[order[1]]]
+            pred = a.alpha0 + (b.alpha0 - a.alpha0) / (b.h0 - a.h0) * (h0 - a.h0)
+            # a prediction is only a start; keep it within a tanh width or two of the nearest
+            lim = 2.0 / self.dim.gamma
+            pred = min(max(pred, a.alpha0 - lim), a.alpha0 + lim)
         return guess_from_result(a), pred
 
     def solve(self, h0) -> AreaResult:
@@ -240,6 +413,7 @@ class _Bank:
                                          alpha0_guess=pred, **self.kw)
         if not r.success and pred is not None and pred != g.get("alpha0"):
             # retry from the nearest solution's own coat area
+            self.solves += 1
             r = solve_area_for_tip_curvature(self.dim, g, h0, edge=self.edge, tol=self.tol, **self.kw)
         if r.success:
             self.add(r)
@@ -248,11 +422,12 @@ class _Bank:
 
 def walk_tip_curvature(dim: Dimensionless, guess: dict, h0_values: Sequence[float],
                        edge: str = "natural", tol: float = 1e-8, min_step: float = 1e-5,
-                       **solve_kw) -> list:
+                       progress=None, **solve_kw) -> list:
     """Solve at each h0 in turn (warm-started from the previous), halving a step that fails.
 
     Returns the list of successful AreaResults (in the order solved; the h0 of intermediate
-    half steps are included). Stops at the first h0 that cannot be reached.
+    half steps are included). Stops at the first h0 that cannot be reached. progress: an
+    optional callable, called with every AreaResult (failed ones too).
     """
     bank = _Bank(dim, edge, tol, solve_kw)
     bank.seed = guess
@@ -263,6 +438,8 @@ def walk_tip_curvature(dim: Dimensionless, guess: dict, h0_values: Sequence[floa
     while i < len(targets):
         h = targets[i]
         r = bank.solve(h)
+        if progress is not None:
+            progress(r)
         if r.success:
             out.append(r)
             last_h = h
@@ -272,6 +449,46 @@ def walk_tip_curvature(dim: Dimensionless, guess: dict, h0_values: Sequence[floa
             break
         targets.insert(i, 0.5 * (h + last_h))
     return out
+
+
+def narrow_bracket(dim: Dimensionless, points: Sequence, kind: str = "maximum", width: float = 0.0,
+                   edge: str = "natural", tol: float = 1e-8, **solve_kw):
+    """Shrink a bracket of the extremum of A(h0) around the best of `points` (AreaResults, e.g.
+    from walk_tip_curvature, solved with this edge and tol) by bisecting the longer side of the
+    best point, until the bracket is at most `width` wide (default: half the sample spacing).
+
+    Keeps the bracket ends close to the fold, which matters on the far side of the closed fold:
+    there H(0) itself turns back soon (at 0.02 pN/nm about 0.0003 1/nm past the fold), the
+    prescribed-H(0) problem becomes singular, and a solve there from a nearby guess can diverge
+    or land on the other solution of the same H(0).
+
+    Returns (h0_lo, h0_hi, points), the points including the new solves.
+    """
+    sign = -1.0 if kind == "maximum" else 1.0
+    bank = _Bank(dim, edge, tol, solve_kw)
+    for p in points:
+        bank.add(p)
+
+    def trio():
+        hs = np.array(sorted(bank.pts))
+        val = np.array([sign * bank.pts[h].alpha0 for h in hs])
+        i = int(np.argmin(val))
+        if not 0 < i < len(hs) - 1:
+            raise FoldSolveError(f"the best point (h0 = {hs[i]:.8g}) is at the end of the samples")
+        return hs[i - 1], hs[i], hs[i + 1]
+
+    lo, mid, hi = trio()
+    if width <= 0.0:
+        width = 0.5 * (hi - lo)
+    for _ in range(40):
+        lo, mid, hi = trio()
+        if hi - lo <= width:
+            break
+        probe = 0.5 * (mid + hi) if hi - mid >= mid - lo else 0.5 * (lo + mid)
+        r = bank.solve(probe)
+        if not r.success:
+            raise FoldSolveError(f"narrow_bracket: the BVP at h0 = {probe:.10g} failed: {r.bvp.message}")
+    return lo, hi, sorted(bank.pts.values(), key=lambda p: p.h0)
 
 
 def locate_fold(dim: Dimensionless, guess, h0_lo: float, h0_hi: float, kind: str = "maximum",
@@ -287,20 +504,23 @@ def locate_fold(dim: Dimensionless, guess, h0_lo: float, h0_hi: float, kind: str
     Returns a dict: coat_area_nm2, alpha0, h0, tip_curvature_per_nm, tip_height_nm, energies_kBT
     (total, helfrich, bending_H2, tension, pressure), interior (False if the extremum is at a
     bracket end, i.e. no fold inside), solves, seconds, edge, tol, and 'result' (the AreaResult).
+    Raises FoldSolveError if a bracket end cannot be solved.
     """
     if kind not in ("maximum", "minimum"):
         raise ValueError("kind must be 'maximum' or 'minimum'")
     t0 = time.perf_counter()
     bank = _Bank(dim, edge, tol, solve_kw)
     if isinstance(guess, (AreaResult, BVPResult)):
-        if isinstance(guess, AreaResult) and guess.bvp.edge == edge:
-            bank.add(guess)
         bank.seed = guess_from_result(guess)
+        if isinstance(guess, AreaResult):
+            seeds = [guess, *seeds]
     else:
         bank.seed = guess
-    for s in seeds:
-        if s.bvp.edge == edge:
-            bank.add(s)
+    for sd in seeds:
+        if sd.bvp.edge == edge and sd.bvp_tol == tol:
+            bank.add(sd)
+        else:
+            bank.warm[sd.h0] = sd
     sign = -1.0 if kind == "maximum" else 1.0
     failures = []
 
@@ -312,15 +532,18 @@ def locate_fold(dim: Dimensionless, guess, h0_lo: float, h0_hi: float, kind: str
         return sign * r.alpha0
 
     # solve the bracket ends first, nearest to the seeds first, so Brent's probes are warm
-    ends = sorted([h0_lo, h0_hi], key=lambda h: min([abs(h - p) for p in bank.pts] or [0.0]))
+    known = list(bank.pts) + list(bank.warm)
+    ends = sorted([h0_lo, h0_hi], key=lambda h: min([abs(h - p) for p in known] or [0.0]))
     for h in ends:
-        f(h)
+        if not np.isfinite(f(h)):
+            raise FoldSolveError(f"the BVP at the bracket end h0 = {h:.10g} (edge {edge}, tol {tol:g}) "
+                                 f"failed: {failures[-1][1]}")
     opt = minimize_scalar(f, bounds=(h0_lo, h0_hi), method="bounded",
                           options={"xatol": xatol, "maxiter": 200})
     # the best solved point (Brent's last probe is not always the best)
     good = {h: r for h, r in bank.pts.items() if h0_lo <= h <= h0_hi}
     if not good:
-        raise RuntimeError(f"no converged solve in [{h0_lo}, {h0_hi}]: {failures[:3]}")
+        raise FoldSolveError(f"no converged solve in [{h0_lo}, {h0_hi}]: {failures[:3]}")
     hbest = min(good, key=lambda h: sign * good[h].alpha0)
     r = good[hbest]
     # parabola through the three best points: the fold's h0 and area (area is flat there, so
