@@ -341,11 +341,7 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
 
     def bc(Ya, Yb, P):
         ser = pole_series(s_eps, P[0], P[1], P[2], dim.pressure, *taylor, order=series_order)
-        a_e = dim.alpha_max
-        lam_edge = dim.lam0
-        if edge == "natural":
-            lam_edge = dim.lam0 + dim.k(a_e) * (Yb[3] ** 2 - dim.c(a_e) ** 2)
-        return np.concatenate([Ya - ser, [Yb[2], Yb[1], Yb[5] - lam_edge]])
+        return np.concatenate([Ya - ser, edge_residual(Yb, dim, edge)])
 
     res = solve_bvp(fun, bc, mesh, Y0, p=P0, tol=tol, max_nodes=max_nodes, verbose=verbose,
                     bc_tol=tol)
@@ -354,17 +350,30 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
     h0, y0, l0 = (float(v) for v in res.p)
     x_edge = float(Yn[0, -1])
     en = energies_from_solution(res.sol, s_n, dim, s_eps, h0, x_edge)
-    alpha = np.concatenate([[0.0], 0.5 * s_n ** 2])
-    x = np.concatenate([[0.0], Yn[0]])
-    y = np.concatenate([[y0], Yn[1]])
-    psi = np.concatenate([[0.0], Yn[2]])
-    h = np.concatenate([[h0], Yn[3]])
-    L = np.concatenate([[0.0], Yn[4]])
-    lam = np.concatenate([[l0], Yn[5]])
-    F = first_integral_residual(alpha[1:], x[1:], y[1:], psi[1:], h[1:], lam[1:], dim, L=L[1:])
-    return BVPResult(status=int(res.status), message=str(res.message), alpha=alpha, x=x, y=y,
-                     psi=psi, h=h, lam=lam, L=L, tip_curvature=h0, tip_height=y0, tip_tension=l0,
-                     edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),
-                     edge_tension=float(Yn[5, -1]), energies=en,
-                     first_integral_max=float(np.max(np.abs(F))), n_nodes=int(len(s_n)),
+    return BVPResult(status=int(res.status), message=str(res.message),
+                     **with_pole(s_n, Yn, h0, y0, l0, dim), tip_curvature=h0, tip_height=y0,
+                     tip_tension=l0, edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),
+                     edge_tension=float(Yn[5, -1]), energies=en, n_nodes=int(len(s_n)),
                      seconds=time.perf_counter() - t_start, edge=edge, s_eps=s_eps, sol=res.sol)
+
+
+def edge_residual(Yb, dim: Dimensionless, edge: str) -> np.ndarray:
+    """psi = 0, y = 0 and the tension condition at alpha_max (module docstring, Edge conditions)."""
+    a_e = dim.alpha_max
+    lam_edge = dim.lam0
+    if edge == "natural":
+        lam_edge = dim.lam0 + dim.k(a_e) * (Yb[3] ** 2 - dim.c(a_e) ** 2)
+    return np.array([Yb[2], Yb[1], Yb[5] - lam_edge])
+
+
+def with_pole(s_n, Yn, h0, y0, l0, dim: Dimensionless) -> dict:
+    """The solve_bvp mesh values with the pole point (alpha = 0) in front, and the
+    first-integral residual's maximum: the array fields of a BVPResult."""
+    out = {"alpha": np.concatenate([[0.0], 0.5 * s_n ** 2])}
+    for name, pole, row in (("x", 0.0, 0), ("y", y0, 1), ("psi", 0.0, 2), ("h", h0, 3),
+                            ("L", 0.0, 4), ("lam", l0, 5)):
+        out[name] = np.concatenate([[pole], Yn[row]])
+    F = first_integral_residual(out["alpha"][1:], out["x"][1:], out["y"][1:], out["psi"][1:],
+                                out["h"][1:], out["lam"][1:], dim, L=out["L"][1:])
+    out["first_integral_max"] = float(np.max(np.abs(F)))
+    return out

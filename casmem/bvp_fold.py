@@ -53,7 +53,7 @@ import numpy as np
 from scipy.integrate import solve_bvp
 from scipy.optimize import minimize_scalar
 
-from .bvp import BVPResult, _pole_taylor, first_integral_residual, pole_series, shape_rhs
+from .bvp import BVPResult, _pole_taylor, edge_residual, pole_series, shape_rhs, with_pole
 from .physics import Dimensionless, KBT_PN_NM, alpha_to_area
 
 __all__ = ["AreaResult", "EdgeMap", "solve_area_for_tip_curvature", "guess_from_result",
@@ -332,11 +332,7 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
         d = scene(P[2])
         s_a = float(emap.s(s_eps, P[2]))
         ser = pole_series(s_a, h0, P[0], P[1], d.pressure, *_pole_taylor(d), order=series_order)
-        a_e = d.alpha_max
-        lam_edge = d.lam0
-        if edge == "natural":
-            lam_edge = d.lam0 + d.k(a_e) * (Yb[3] ** 2 - d.c(a_e) ** 2)
-        return np.concatenate([Ya - ser, [Yb[2], Yb[1], Yb[5] - lam_edge]])
+        return np.concatenate([Ya - ser, edge_residual(Yb, d, edge)])
 
     res = solve_bvp(fun, bc, mesh, Y0, p=P0, tol=tol, max_nodes=max_nodes, verbose=verbose,
                     bc_tol=tol)
@@ -347,19 +343,10 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     s_a = float(s_n[0])
     x_edge = float(Yn[0, -1])
     en = _energies_sigma(res.sol, sig_n, emap, dim_f, s_a, h0, x_edge)
-    alpha = np.concatenate([[0.0], 0.5 * s_n ** 2])
-    x = np.concatenate([[0.0], Yn[0]])
-    y = np.concatenate([[y0], Yn[1]])
-    psi = np.concatenate([[0.0], Yn[2]])
-    h = np.concatenate([[h0], Yn[3]])
-    L = np.concatenate([[0.0], Yn[4]])
-    lam = np.concatenate([[l0], Yn[5]])
-    F = first_integral_residual(alpha[1:], x[1:], y[1:], psi[1:], h[1:], lam[1:], dim_f, L=L[1:])
-    b = BVPResult(status=int(res.status), message=str(res.message), alpha=alpha, x=x, y=y,
-                  psi=psi, h=h, lam=lam, L=L, tip_curvature=h0, tip_height=y0, tip_tension=l0,
-                  edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),
-                  edge_tension=float(Yn[5, -1]), energies=en,
-                  first_integral_max=float(np.max(np.abs(F))), n_nodes=int(len(sig_n)),
+    b = BVPResult(status=int(res.status), message=str(res.message),
+                  **with_pole(s_n, Yn, h0, y0, l0, dim_f), tip_curvature=h0, tip_height=y0,
+                  tip_tension=l0, edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),
+                  edge_tension=float(Yn[5, -1]), energies=en, n_nodes=int(len(sig_n)),
                   seconds=time.perf_counter() - t_start, edge=edge, s_eps=s_a,
                   sol=SolutionInS(res.sol, emap, a0))
     return AreaResult(h0=h0, alpha0=a0, coat_area_nm2=alpha_to_area(a0, dim.R0), dim=dim_f, bvp=b,
