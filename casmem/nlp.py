@@ -315,6 +315,10 @@ class Problem:
         H, J = (sp.csc_matrix(m.sparse()) for m in self._kkt_fn(w, lam_g, p))
         return H, J, self._lbx != self._ubx
 
+    def load_denominator(self, w: np.ndarray, p: np.ndarray) -> float:
+        """den of the load constraint num - t den (1 for the tip; the loaded area otherwise)."""
+        return float(self._diag(w, p)[-2])
+
     def load_displacement(self, w: np.ndarray, p: np.ndarray) -> float:
         """The load's conjugate displacement G(w) (dimensionless) at any primal point."""
         return float(self._diag(w, p)[-1])

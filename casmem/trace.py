@@ -18,7 +18,8 @@ coat-height control fails); a free equilibrium is the same point whichever contr
 it (F = 0), and both controls agree on the fold to 1e-9.
 
 Stability. At fixed v, E*(Zc) (the constrained optimum) has dE*/dZc = -F, so a free
-equilibrium (F = 0) is stable when the stiffness d^2E*/dZc^2 = -dF/dZc is positive (the
+equilibrium (F = 0) is stable when the stiffness d^2E*/dZc^2 = -dF/dZc is positive (from the
+KKT sensitivity, one sparse linear solve; central differences as the fallback) (the
 constrained minimum itself being a minimum in every other direction, which IPOPT's
 inertia correction ensures). The stiffness changes sign exactly where v(Zc) turns, at the
 folds. `casmem.stability.free_inertia` checks the labels independently.
@@ -52,6 +53,28 @@ class Control:
         self.kind = kind
         self.scene = Scene(cfg)
         self.solver = SceneSolver(self.scene)
+
+    def stiffness(self, sol: Solution, scene: Scene, zc: float) -> float:
+        """-dF/dzc at fixed scene from the KKT sensitivity (one sparse solve).
+
+        Only the control row of the KKT system depends on zc (g = num - zc den), so
+        K d(w, lam)/dzc = (0, ..., den); F = mu den with mu ~ 0 at a free equilibrium.
+        """
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as spl
+        prob = self.solver.problem
+        p, _ = self.solver.parameters(scene, zc)
+        p[prob.param_slices["alpha_nodes"]] = sol.alpha_nodes
+        H, J, free = prob.kkt_matrices(sol.w, sol.lam_g, p)
+        Hf, Jf = H[free][:, free], J[:, free]
+        K = sp.bmat([[Hf, Jf.T], [Jf, None]], format="csc")
+        den = float(prob.load_denominator(sol.w, p))
+        row = Hf.shape[0] + prob.constraint_slices["load"].start
+        rhs = np.zeros(K.shape[0])
+        rhs[row] = den
+        with np.errstate(all="raise"):
+            d = spl.spsolve(K, rhs)
+        return float(-d[row] * den)
 
     def displacement(self, sol: Solution, scene: Scene) -> float:
         """This control's displacement of any solution (every load NLP shares the variables)."""
@@ -167,7 +190,15 @@ class Tracer:
         return None
 
     def stiffness(self, v: float, zc: float, sol: Solution, h: float = 1e-3, control=None):
-        """-dF/dzc at fixed v by central differences (h in R0 units)."""
+        """-dF/dzc at fixed v: the KKT sensitivity, or central differences (h in R0 units)
+        if that linear solve fails."""
+        c = self.controls[control or self.control]
+        try:
+            k = c.stiffness(sol, self.at(v, c.kind), zc)
+            if math.isfinite(k):
+                return k, 0.0
+        except (FloatingPointError, RuntimeError, ValueError):
+            pass
         fp = self._solve(v, sol, zc + h, control)
         fm = self._solve(v, sol, zc - h, control)
         if not (fp.converged and fm.converged):
@@ -175,12 +206,14 @@ class Tracer:
         return -(fp.load_multiplier - fm.load_multiplier) / (2 * h), fp.seconds + fm.seconds
 
     def make_point(self, v, zc, sol, slope, solves, secs) -> TracePoint:
+        n0 = self.solves
         k, ks = self.stiffness(v, zc, sol)
+        extra = self.solves - n0         # 0 with the KKT sensitivity, 2 by differences
         sc = self.scene.with_value(self.par, v)
         disp = tuple(c.displacement(sol, c.scene.with_value(self.par, v)) for c in self.controls.values())
         del sc
         sol = replace(sol, seconds=secs + ks)      # all the solves behind this point
-        return TracePoint(v, zc, self.control, sol, k, slope, solves + 2, secs + ks, disp)
+        return TracePoint(v, zc, self.control, sol, k, slope, solves + extra, secs + ks, disp)
 
     # --- the curve ---------------------------------------------------------------------
     def first_point(self) -> Optional[TracePoint]:

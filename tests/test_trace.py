@@ -138,3 +138,15 @@ def test_fold_in_spontaneous_curvature():
     p = [q for q in tr.points if q.branch == "unstable"][2]
     inert = free_inertia(sc.with_value("coat.spontaneous_curvature", p.value), p.solution)
     assert inert.branch == "unstable"
+
+
+def test_sensitivity_stiffness_equals_finite_differences(traced):
+    """The labels' stiffness -dF/dZ (one KKT sensitivity solve) against central differences
+    of the multiplier F over two re-solves at Z +- h."""
+    _, tr = traced
+    held = [p for p in tr.points if p.control != "free"]
+    for p in held[::max(len(held) // 4, 1)][:4]:
+        fp = tr._solve(p.value, p.solution, p.zc + 1e-3, p.control)
+        fm = tr._solve(p.value, p.solution, p.zc - 1e-3, p.control)
+        fd = -(fp.load_multiplier - fm.load_multiplier) / 2e-3
+        assert abs(p.stiffness - fd) < 1e-4 * abs(fd), (p.value, p.stiffness, fd)
