@@ -244,7 +244,7 @@ class Problem:
         t0 = time.perf_counter()
         self.solver = ca.nlpsol("casmem", "ipopt", {"x": V, "p": P, "f": cost, "g": g_all}, opts)
         self._opts, self._cold_solver = opts, None
-        self._symbols = (V, P, cost, g_all)     # for kkt_matrices (built on first use)
+        self._symbols = (V, P, cost, g_all)     # for kkt_matrix and cold_solver (built on first use)
         # diagnostics: one Function for everything reported from a solution
         tip_h = ca.mtimes(Pf[0, :], ca.DM(Dfull[0, :]))[0] / DS[0]
         outs = [ALPHA, H, C, ca.MX(K) if not st.rigidity else K, helfrich, bending_h2, tension,
@@ -303,9 +303,10 @@ class Problem:
         band = band_switch(alpha, p[ps["band_start"]][0], p[ps["band_stop"]][0], p[ps["gamma"]][0])
         return mu * band * (x - t)
 
-    def kkt_matrices(self, w: np.ndarray, lam_g: np.ndarray, p: np.ndarray):
-        """(Hessian of the Lagrangian f + lam_g.g, constraint Jacobian) at (w, lam_g), as
-        scipy sparse matrices, and the mask of variables not fixed by their bounds."""
+    def kkt_matrix(self, w: np.ndarray, lam_g: np.ndarray, p: np.ndarray):
+        """The KKT matrix [[H, J^T], [J, 0]] at (w, lam_g) over the variables the bounds do
+        not fix (H: Hessian of the Lagrangian f + lam_g.g, J: constraint Jacobian), as a
+        scipy sparse matrix, and the number of those variables."""
         import scipy.sparse as sp
         if not hasattr(self, "_kkt_fn"):
             V, P, cost, g = self._symbols
@@ -313,7 +314,17 @@ class Problem:
             hess = ca.hessian(cost + ca.dot(lam, g), V)[0]
             self._kkt_fn = ca.Function("kkt", [V, lam, P], [hess, ca.jacobian(g, V)])
         H, J = (sp.csc_matrix(m.sparse()) for m in self._kkt_fn(w, lam_g, p))
-        return H, J, self._lbx != self._ubx
+        free = self._lbx != self._ubx
+        Hf, Jf = H[free][:, free], J[:, free]
+        return sp.bmat([[Hf, Jf.T], [Jf, None]], format="csc"), Hf.shape[0]
+
+    def points(self, nodes: np.ndarray) -> np.ndarray:
+        """A coordinate at the Radau points, (N, d), from its values at the N + 1 nodes."""
+        return nodes[:-1, None] + np.diff(nodes)[:, None] * self.tau[None, 1:]
+
+    def collocation_s(self, ds: np.ndarray) -> np.ndarray:
+        """Arc length of the collocation points, (N, d), from the interval lengths."""
+        return self.points(np.concatenate([[0.0], np.cumsum(ds)]))
 
     def load_denominator(self, w: np.ndarray, p: np.ndarray) -> float:
         """den of the load constraint num - t den (1 for the tip; the loaded area otherwise)."""
@@ -357,10 +368,9 @@ class Problem:
         """The flat disk on the material mesh: x = s = sqrt(2 alpha)."""
         N, d = self.structure.intervals, self.structure.degree
         rho = np.sqrt(2.0 * alpha_nodes)
-        ds = np.diff(rho)
-        xs = rho[:-1, None] + ds[:, None] * self.tau[None, 1:]
+        xs = self.points(rho)
         v = np.zeros(self._nv)
-        v[self.var_slices["ds"]] = ds
+        v[self.var_slices["ds"]] = np.diff(rho)
         v[self.var_slices["x"]] = xs.ravel(order="F")
         return v
 
@@ -388,7 +398,7 @@ class Problem:
         wq = radau(d)[4]
         s_new = self.s_of_alpha(sol)(nodes)
         ds = np.diff(s_new)
-        S = s_new[:-1, None] + ds[:, None] * self.tau[None, 1:]
+        S = self.points(s_new)
         s_e = sol.s[-1]
         inside = S <= s_e
         def resample(vals, beyond):
@@ -450,10 +460,7 @@ class Problem:
         scripts/stress.py). Points near the pole are left free: there x ~ s is tiny and
         the barrier's multiplier mu/x would perturb the tension field by ~1e-8.
         """
-        N, d = self.structure.intervals, self.structure.degree
-        ds = w0[self.var_slices["ds"]]
-        s_nodes = np.concatenate([[0.0], np.cumsum(ds)])
-        S = s_nodes[:-1, None] + ds[:, None] * self.tau[None, 1:]
+        S = self.collocation_s(w0[self.var_slices["ds"]])
         lbx = self._lbx.copy()
         lbx[self.var_slices["x"]] = np.where(S.ravel(order="F") > AXIS_GUARD, 0.0, -np.inf)
         return lbx
@@ -502,8 +509,7 @@ class Problem:
         X = w[vs["x"]].reshape(N, d, order="F")
         Y = w[vs["y"]].reshape(N, d, order="F")
         PS = w[vs["psi"]].reshape(N, d, order="F")
-        s_nodes = np.concatenate([[0.0], np.cumsum(ds)])
-        S = s_nodes[:-1, None] + ds[:, None] * self.tau[None, 1:]
+        S = self.collocation_s(ds)
         if np.ndim(K) == 0 or K.size == 1:
             K = np.ones_like(ALPHA)
         cat = lambda pole, M: np.concatenate([[pole], M.ravel()])

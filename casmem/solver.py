@@ -64,12 +64,12 @@ class SceneSolver:
         self.problem = problem_for(self.structure, opts)
 
     def parameters(self, scene: Scene, load_target: Optional[float] = None,
-                   warm: Optional[Solution] = None):
-        """NLP parameters; the mesh follows the arc length of `warm` if given."""
+                   warm: Optional[Solution] = None, nodes: Optional[np.ndarray] = None):
+        """NLP parameters on `nodes` if given, else on a mesh that follows the arc length
+        of `warm` (or the flat patch's)."""
         dim = scene.dimensionless()
         spec = scene.mesh_spec()
-        nodes = None
-        if warm is not None and spec.adapt:
+        if nodes is None and warm is not None and spec.adapt:
             try:
                 nodes = adapted_nodes(self.problem.s_of_alpha(warm), dim.alpha_max, dim.alpha0, dim.gamma, spec)
             except ValueError:   # a degenerate previous shape: the flat-patch mesh still works
@@ -111,8 +111,7 @@ class SceneSolver:
         free = SceneSolver(Scene(free_cfg)).solve(Scene(free_cfg))
         if not free.converged:
             return free
-        p, _ = self.parameters(scene, 0.0)
-        p[self.problem.param_slices["alpha_nodes"]] = free.alpha_nodes   # the free solution's own mesh
+        p, _ = self.parameters(scene, 0.0, nodes=free.alpha_nodes)   # the free solution's own mesh
         lam_g = np.concatenate([free.lam_g, [0.0]])   # zero force
         g0 = self.problem.load_displacement(free.w, p)
         # re-solve in the loaded NLP at the free displacement: zero force, same shape
@@ -186,13 +185,10 @@ class SceneSolver:
             return replace(cold, seconds=sol.seconds + cold.seconds,
                            iterations=max(sol.iterations, 0) + cold.iterations)
         c0, pres = scene.get("coat.spontaneous_curvature"), scene.get("membrane.pressure")
-        sl = self.problem.param_slices["alpha_nodes"]
 
         def params(f):
             sc = scene.with_value("coat.spontaneous_curvature", c0 * f)
-            pp, _ = self.parameters(sc.with_value("membrane.pressure", pres * f))
-            pp[sl] = nodes
-            return pp
+            return self.parameters(sc.with_value("membrane.pressure", pres * f), nodes=nodes)[0]
         warm, done = None, 0.0
         total_secs = sol.seconds + cold.seconds
         total_it = max(sol.iterations, 0) + max(cold.iterations, 0)

@@ -10,7 +10,7 @@ The count comes from a dense LDL^T factorization (block diagonal D, counted exac
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
@@ -38,25 +38,18 @@ class Inertia:
         return "stable" if self.unstable_modes == 0 else "unstable"
 
 
-def kkt_inertia(H, J, free, rel_zero: float = 1e-10) -> Inertia:
-    Hf = H[free][:, free].toarray()
-    Jf = J[:, free].toarray()
-    m = Jf.shape[0]
-    K = np.block([[Hf, Jf.T], [Jf, np.zeros((m, m))]])
-    _, D, _ = scipy.linalg.ldl(K)
-    ev = np.concatenate([np.linalg.eigvalsh(D[i:i + 2, i:i + 2]) if (i + 1 < len(D) and D[i, i + 1] != 0)
-                         else [D[i, i]] for i in _blocks(D)])
+def kkt_inertia(K, n: int, rel_zero: float = 1e-10) -> Inertia:
+    """Inertia of a KKT matrix K (sparse) whose first n rows are the variables."""
+    _, D, _ = scipy.linalg.ldl(K.toarray())
+    ev, i = [], 0
+    while i < len(D):              # D is block diagonal with 1x1 and 2x2 blocks
+        size = 2 if (i + 1 < len(D) and D[i, i + 1] != 0) else 1
+        ev.extend(np.linalg.eigvalsh(D[i:i + size, i:i + size]))
+        i += size
+    ev = np.array(ev)
     tol = rel_zero * np.max(np.abs(ev))
-    return Inertia(int(np.sum(ev > tol)), int(np.sum(ev < -tol)), int(np.sum(np.abs(ev) <= tol)), m)
-
-
-def _blocks(D):
-    """Start indices of the 1x1 and 2x2 diagonal blocks of D."""
-    i, out = 0, []
-    while i < len(D):
-        out.append(i)
-        i += 2 if (i + 1 < len(D) and D[i, i + 1] != 0) else 1
-    return out
+    return Inertia(int(np.sum(ev > tol)), int(np.sum(ev < -tol)), int(np.sum(np.abs(ev) <= tol)),
+                   K.shape[0] - n)
 
 
 def free_inertia(scene: Scene, sol: Solution) -> Inertia:
@@ -68,11 +61,5 @@ def free_inertia(scene: Scene, sol: Solution) -> Inertia:
     """
     solver = SceneSolver(scene)
     prob = solver.problem
-    p, _ = solver.parameters(scene)
-    p[prob.param_slices["alpha_nodes"]] = sol.alpha_nodes
-    lam = sol.lam_g[:prob.n_constraints]
-    H, J, free = prob.kkt_matrices(sol.w, lam, p)
-    return kkt_inertia(H, J, free)
-
-
-__all__ = ["Inertia", "kkt_inertia", "free_inertia", "replace"]
+    p, _ = solver.parameters(scene, nodes=sol.alpha_nodes)
+    return kkt_inertia(*prob.kkt_matrix(sol.w, sol.lam_g[:prob.n_constraints], p))

@@ -60,16 +60,12 @@ class Control:
         Only the control row of the KKT system depends on zc (g = num - zc den), so
         K d(w, lam)/dzc = (0, ..., den); F = mu den with mu ~ 0 at a free equilibrium.
         """
-        import scipy.sparse as sp
         import scipy.sparse.linalg as spl
         prob = self.solver.problem
-        p, _ = self.solver.parameters(scene, zc)
-        p[prob.param_slices["alpha_nodes"]] = sol.alpha_nodes
-        H, J, free = prob.kkt_matrices(sol.w, sol.lam_g, p)
-        Hf, Jf = H[free][:, free], J[:, free]
-        K = sp.bmat([[Hf, Jf.T], [Jf, None]], format="csc")
-        den = float(prob.load_denominator(sol.w, p))
-        row = Hf.shape[0] + prob.constraint_slices["load"].start
+        p, _ = self.solver.parameters(scene, zc, nodes=sol.alpha_nodes)
+        K, n = prob.kkt_matrix(sol.w, sol.lam_g, p)
+        den = prob.load_denominator(sol.w, p)
+        row = n + prob.constraint_slices["load"].start
         rhs = np.zeros(K.shape[0])
         rhs[row] = den
         with np.errstate(all="raise"):
@@ -78,8 +74,7 @@ class Control:
 
     def displacement(self, sol: Solution, scene: Scene) -> float:
         """This control's displacement of any solution (every load NLP shares the variables)."""
-        p, _ = self.solver.parameters(scene, 0.0)
-        p[self.solver.problem.param_slices["alpha_nodes"]] = sol.alpha_nodes
+        p, _ = self.solver.parameters(scene, 0.0, nodes=sol.alpha_nodes)
         return self.solver.problem.load_displacement(sol.w, p)
 
 
@@ -130,12 +125,12 @@ class Tracer:
             raise ValueError("tracing holds the coat height or the neck itself: use it without a load")
         self.controls = {k: Control(sc, k) for k in CONTROLS}
         self.free_solver = SceneSolver(sc)
-        self.forward = math.copysign(1.0, float(sc.get("scan.stop")) - float(sc.get("scan.start")))
         self.control = "coat_pull"
         self.direction = -1.0       # deeper bud: lower coat height, then a narrower collar
         dim = sc.dimensionless()
-        self.R0 = dim.R0
+        self.R0, self.c0 = dim.R0, dim.c0
         self.v_start, self.v_stop = float(sc.get("scan.start")), float(sc.get("scan.stop"))
+        self.forward = math.copysign(1.0, self.v_stop - self.v_start)
         self.dv_max = abs(self.v_stop - self.v_start) / max(sc.get("scan.steps") - 1, 1)
         self.neck_stop = sc.get("scan.stop_when.neck_radius_below")
         self.max_points = 20 * sc.get("scan.steps")
@@ -209,9 +204,7 @@ class Tracer:
         n0 = self.solves
         k, ks = self.stiffness(v, zc, sol)
         extra = self.solves - n0         # 0 with the KKT sensitivity, 2 by differences
-        sc = self.scene.with_value(self.par, v)
         disp = tuple(c.displacement(sol, c.scene.with_value(self.par, v)) for c in self.controls.values())
-        del sc
         sol = replace(sol, seconds=secs + ks)      # all the solves behind this point
         return TracePoint(v, zc, self.control, sol, k, slope, solves + extra, secs + ks, disp)
 
@@ -224,10 +217,16 @@ class Tracer:
             self.stopped_by = f"no free solution at {self.par} = {v:g}: {free.message}"
             return None
         zc = free.load_displacement
+        slope, s1 = self.dF_dv(v, free, zc)
+        return self.make_point(v, zc, free, 1.0 if slope is None else slope, 2,
+                               free.seconds + s1.seconds)
+
+    def dF_dv(self, v, sol, zc, control=None):
+        """(dF/dv by a forward difference (None if that solve fails), the extra solve)."""
         dv = 1e-4 * max(abs(v), self.dv_max)
-        s1 = self._solve(v + dv, free, zc)
-        slope = (s1.load_multiplier - free.load_multiplier) / dv if s1.converged else 1.0
-        return self.make_point(v, zc, free, slope, 2, free.seconds + s1.seconds)
+        s1 = self._solve(v + dv, sol, zc, control)
+        slope = (s1.load_multiplier - sol.load_multiplier) / dv if s1.converged else None
+        return slope, s1
 
     def predict(self, zc: float) -> float:
         """v at zc by extrapolating the last points of this control (quadratic in zc)."""
@@ -246,12 +245,9 @@ class Tracer:
         if res is None:
             return False
         v, sol, _, _, _ = res
-        # the new control's dF/dv from one more solve
-        dv = 1e-4 * max(abs(v), self.dv_max)
-        s1 = self._solve(v + dv, sol, zc, to)
-        if not s1.converged:
+        slope, _ = self.dF_dv(v, sol, zc, to)      # the new control's dF/dv
+        if slope is None:
             return False
-        slope = (s1.load_multiplier - sol.load_multiplier) / dv
         hist = [p.displacements[idx] for p in self.points[-3:]]
         self.direction = math.copysign(1.0, hist[-1] - hist[0]) if len(hist) > 1 and hist[-1] != hist[0] else -1.0
         self.control = to
@@ -273,7 +269,7 @@ class Tracer:
         if self.control == "free" or len(self.points) < 2:
             return None
         a, b = self.points[-2:]
-        if self.folds and b.branch == "stable" and (b.value - a.value) * self.forward > 0:
+        if self.folds and b.branch == "stable" and self.moving_forward():
             return "free"
         if self.control == "coat_pull" and b.branch == "unstable" and b.displacements[1] < a.displacements[1]:
             return "collar_pinch"
@@ -282,6 +278,11 @@ class Tracer:
     def moving_forward(self) -> bool:
         a, b = self.points[-2:] if len(self.points) > 1 else (None, None)
         return a is not None and (b.value - a.value) * self.forward > 0
+
+    def h0_jump(self, a: Solution, b: Solution) -> bool:
+        """H(0) changed by more than 5% (of itself, or of C0/10 when it is small)."""
+        scale = max(abs(a.tip_curvature), 0.1 * abs(self.c0))
+        return abs(b.tip_curvature - a.tip_curvature) > 0.05 * scale
 
     def go_free(self) -> None:
         self.control = "free"
@@ -300,9 +301,7 @@ class Tracer:
         sol = self.free_solver.solve(self.scene.with_value(self.par, v), warm)
         if not sol.converged:
             return None
-        # a jump in H(0) means the branch ended (a fold) and IPOPT landed on another one
-        h_scale = max(abs(last.solution.tip_curvature), 0.1 * abs(self.scene.dimensionless().c0))
-        if abs(sol.tip_curvature - last.solution.tip_curvature) > 0.05 * h_scale:
+        if self.h0_jump(last.solution, sol):   # the branch ended; IPOPT landed on another
             return None
         return TracePoint(v, float("nan"), "free", sol, float("nan"), float("nan"), 1, sol.seconds)
 
@@ -347,9 +346,7 @@ class Tracer:
                 if ok:
                     v, sol, slope, nsol, secs = res
                     # keep the curve resolved: limit the change in v and in H(0) per step
-                    dH = abs(sol.tip_curvature - last.solution.tip_curvature)
-                    h_scale = max(abs(last.solution.tip_curvature), 0.1 * abs(self.scene.dimensionless().c0))
-                    if (abs(v - last.value) > self.dv_max or dH > 0.05 * h_scale) and dz > 1e3 * dz_min:
+                    if (abs(v - last.value) > self.dv_max or self.h0_jump(last.solution, sol)) and dz > 1e3 * dz_min:
                         ok = False
                 if not ok:
                     dz *= 0.5
@@ -399,8 +396,7 @@ class Tracer:
     def stop_reached(self, pt: TracePoint) -> bool:
         # the unstable branch runs back past scan.start: only the far end (or a sign
         # change of the parameter) ends the trace
-        forward = math.copysign(1.0, self.v_stop - self.v_start)
-        if (pt.value - self.v_stop) * forward > 0 or pt.value * self.v_start < 0:
+        if (pt.value - self.v_stop) * self.forward > 0 or pt.value * self.v_start < 0:
             self.stopped_by = f"{self.par} reached the end of the scan ({self.v_stop:g}) at {pt.value:.6g}"
             return True
         neck = pt.solution.neck_radius()
