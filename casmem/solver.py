@@ -24,7 +24,7 @@ def checked(scene: Scene, sol: Solution, warm: Optional[Solution] = None) -> Sol
     discrete problem, not an equilibrium of the shape equations.
     """
     c0, area = scene.get("coat.spontaneous_curvature"), scene.get("coat.area")
-    closed_area = 4.0 * np.pi / c0 ** 2 if c0 > 0 else np.inf
+    closed_area = 4.0 * np.pi / c0 ** 2 if c0 ** 2 > 0 else np.inf   # c0 ** 2 may underflow
     R0 = scene.dimensionless().R0
     hint = (f"; the coat ({area:.0f} nm^2) is larger than a closed bud (4 pi / C0^2 = "
             f"{closed_area:.0f} nm^2): reduce coat.area" if area > closed_area else "")
