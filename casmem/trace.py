@@ -33,6 +33,7 @@ from typing import Optional
 
 import numpy as np
 
+from .continuation import Interrupts
 from .nlp import Solution
 from .outputs import profile_arrays, solution_row
 from .scene import Scene
@@ -135,6 +136,7 @@ class Tracer:
         self.neck_stop = sc.get("scan.stop_when.neck_radius_below")
         self.max_points = 20 * sc.get("scan.steps")
         self.solves = 0
+        self._interrupts = Interrupts()    # Ctrl-C is checked between solves (see Interrupts)
 
     # --- one equilibrium -----------------------------------------------------------
     @property
@@ -145,6 +147,7 @@ class Tracer:
         return self.controls[control or self.control].scene.with_value(self.par, v)
 
     def _solve(self, v, warm, zc, control=None) -> Solution:
+        self._interrupts.check()
         self.solves += 1
         c = self.controls[control or self.control]
         return c.solver.solve(self.at(v, c.kind), warm, load_target=zc)
@@ -297,6 +300,7 @@ class Tracer:
         if last.control != "free":      # drop the control's multiplier row (the last block)
             warm = replace(warm, lam_g=warm.lam_g[:-1])
         v = last.value + self.forward * dv
+        self._interrupts.check()
         self.solves += 1
         sol = self.free_solver.solve(self.scene.with_value(self.par, v), warm)
         if not sol.converged:
@@ -306,6 +310,10 @@ class Tracer:
         return TracePoint(v, float("nan"), "free", sol, float("nan"), float("nan"), 1, sol.seconds)
 
     def run(self):
+        with self._interrupts:
+            return self._run()
+
+    def _run(self):
         p0 = self.first_point()
         if p0 is None:
             return self
