@@ -9,11 +9,12 @@ from pathlib import Path
 from . import config as cfgmod
 
 
-def _out_dir(scene, out):
+def _out_dir(cfg: dict, out):
+    """--out, else output.dir, else results/<slug of the name>."""
     if out:
         return Path(out)
-    d = scene.get("output.dir")
-    return Path(d) if d else Path("results") / cfgmod.slug(scene.get("name"))
+    d = cfg["output"]["dir"]
+    return Path(d) if d else Path("results") / cfgmod.slug(cfg["name"])
 
 
 def cmd_run(args) -> int:
@@ -26,7 +27,7 @@ def cmd_run(args) -> int:
     if scene.get("scan.trace") and getattr(args, "resume", False):
         raise cfgmod.ConfigError("--resume: a traced scan (scan.trace: true) cannot be resumed yet; "
                                  "drop --resume to trace it again")
-    out = _out_dir(scene, args.out)
+    out = _out_dir(scene.cfg, args.out)
     structure = scene.structure()
     writer = RunWriter(out, scene, structure, resume=args.resume)   # ResumeError: exit 2
     if writer.notice:
@@ -46,7 +47,8 @@ def cmd_run(args) -> int:
         cont.run()
     except KeyboardInterrupt:
         status = "interrupted"
-        print(f"\ninterrupted: every finished step is kept in {out}; continue with --resume", file=sys.stderr)
+        again = "trace it again" if scene.get("scan.trace") else "continue with --resume"
+        print(f"\ninterrupted: every finished step is kept in {out}; {again}", file=sys.stderr)
     wall = time.perf_counter() - t0
     if cont.stopped_by:
         writer.events.append(f"stopped: {cont.stopped_by}")
@@ -83,8 +85,7 @@ def cmd_sweep(args) -> int:
     if args.backend is not None:
         ov.append(f"sweep.backend={args.backend}")
     cfg = cfgmod.load_config(args.config, ov)             # ConfigError before any solve
-    out = Path(args.out) if args.out else (Path(cfg["output"]["dir"]) if cfg["output"]["dir"]
-                                           else Path("results") / cfgmod.slug(cfg["name"]))
+    out = _out_dir(cfg, args.out)
     res = run_sweep(cfg, out, retry_failed=args.retry_failed, plots=not args.no_plots)
     print(main_summary(res))
     return 0 if res.status == "finished" else 130

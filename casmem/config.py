@@ -274,16 +274,23 @@ def _cross_check(c: dict) -> None:
             raise ConfigError(f"{end}: coat_pull needs coat.area > 0 at every scan value")
 
 
+def collar_band(value) -> tuple[float, float]:
+    """The collar band [start, stop] (material nm^2; it starts at the coat edge unless
+    load.band_start is set); `value(key)` reads a dotted config key."""
+    start = value("load.band_start")
+    start = value("coat.area") if start is None else start
+    return start, start + value("load.band_width")
+
+
 def _check_band(c: dict, where: str) -> None:
     """The collar band [start, start + width] (material area) must lie inside the patch."""
     patch_area = math.pi * c["membrane.patch_radius"] ** 2
-    given = c["load.band_start"] is not None
-    start = c["load.band_start"] if given else c["coat.area"]
-    if given and start >= patch_area:
+    start, stop = collar_band(c.__getitem__)
+    if c["load.band_start"] is not None and start >= patch_area:
         raise ConfigError(f"{where or 'load.band_start: '}the collar band starts at {start:g} nm^2, outside the "
                           f"patch ({patch_area:.6g} nm^2)")
-    if start + c["load.band_width"] >= patch_area:
-        raise ConfigError(f"{where or 'load.band_width: '}the collar band [{start:g}, {start + c['load.band_width']:g}] "
+    if stop >= patch_area:
+        raise ConfigError(f"{where or 'load.band_width: '}the collar band [{start:g}, {stop:g}] "
                           f"nm^2 does not fit in the patch ({patch_area:.6g} nm^2)")
 
 

@@ -289,12 +289,11 @@ class Continuation:
         # kept aside until the step is recorded: an interrupted step leaves no trace
         self._pending_folds.append(fold)
 
-    def emit(self, k: int, step: Step, state: Optional["LoopState"] = None) -> None:
+    def emit(self, k: int, step: Step, state: "LoopState") -> None:
         folds, self._pending_folds = self._pending_folds, []
         self.folds.extend(folds)
         self.steps.append(step)
-        if state is not None:
-            self.stopped_by = state.stopped_by
+        self.stopped_by = state.stopped_by
         if self.writer is not None:
             for f in folds:
                 self.writer.folds.append(f)
@@ -307,14 +306,7 @@ class Continuation:
                     "message": sol.message, "iterations": sol.iterations, "seconds": sol.seconds,
                     "kkt_residual": sol.kkt_residual, "substeps": step.substeps, "halvings": step.halvings,
                     "flag": step.flag}
-            if state is not None:
-                self.writer.add(row, prof, meta, solution=sol, state=asdict(state))
-            else:
-                ck = None
-                if sol.converged:
-                    ck = {"w": sol.w, "lam_g": sol.lam_g, "lam_x": sol.lam_x, "alpha_nodes": sol.alpha_nodes,
-                          "scan_value": np.nan if step.value is None else step.value}
-                self.writer.add(row, prof, meta, ck)
+            self.writer.add(row, prof, meta, solution=sol, state=asdict(state))
         if self.on_step is not None:
             self.on_step(step)
 

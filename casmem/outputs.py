@@ -239,6 +239,7 @@ class RunWriter:
         self.dir = Path(out_dir)
         self.scene = scene
         self.rows: list[dict] = []
+        self._csv_lines = [_csv_line(None)]    # summary.csv: the header, then one line per row
         self.profiles: list[dict] = []
         self.steps_meta: list[dict] = []
         self.folds: list[dict] = []
@@ -379,18 +380,9 @@ class RunWriter:
         atomic_write(self.ckpt_dir / f"step_{step:05d}.npz", b.getvalue())
 
     def _summary_csv(self) -> str:
-        """summary.csv text; rows are appended only, so each is formatted once."""
-        cache = getattr(self, "_csv_cache", None)
-        if cache is None or cache[0] is not self.rows or len(cache[1]) > len(self.rows):
-            buf = io.StringIO()
-            csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n").writeheader()
-            cache = self._csv_cache = (self.rows, [buf.getvalue()])
-        lines = cache[1]
-        for r in self.rows[len(lines) - 1:]:
-            buf = io.StringIO()
-            csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n").writerow(
-                {k: _fmt(v) for k, v in r.items()})
-            lines.append(buf.getvalue())
+        """summary.csv text; rows are only appended, so each is formatted once."""
+        lines = self._csv_lines
+        lines.extend(_csv_line(r) for r in self.rows[len(lines) - 1:])
         return "".join(lines)
 
     def flush(self, final: bool = False, status: str = "running", profiles: bool = True) -> None:
@@ -430,6 +422,14 @@ def load_records(d: Path, run_id: str) -> list:
         if k >= len(records):
             p.unlink(missing_ok=True)
     return records
+
+
+def _csv_line(row: Optional[dict]) -> str:
+    """One summary.csv line: the header for None."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
+    w.writeheader() if row is None else w.writerow({k: _fmt(v) for k, v in row.items()})
+    return buf.getvalue()
 
 
 def _fmt(v):

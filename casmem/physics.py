@@ -95,3 +95,9 @@ def alpha_to_area(alpha: float, R0: float = R0_NM) -> float:
 def vesiculation_number(c0_per_nm: float, k_pN_nm: float, tension_pN_per_nm: float) -> float:
     """Ves = (C0/2) sqrt(k / lambda0) (paper, with its k)."""
     return 0.5 * c0_per_nm * math.sqrt(k_pN_nm / tension_pN_per_nm)
+
+
+def c0_at_ves(ves, k_pN_nm, tension_pN_per_nm):
+    """C0 (1/nm) at vesiculation number ves: the inverse of `vesiculation_number`,
+    C0 = 2 Ves sqrt(lambda0 / k); tension may be a numpy array (for Ves = const curves)."""
+    return 2 * ves * np.sqrt(tension_pN_per_nm / k_pN_nm)

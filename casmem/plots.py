@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import collar_band, get as cfg_get
+
 
 def _mpl():
     import matplotlib
@@ -49,6 +51,8 @@ def plot_run(run_dir) -> list[Path]:
     ok = np.array([r["status"] in ("ok", "acceptable") for r in rows])
     x, xlabel = _xaxis(meta, rows)
     folds = meta.get("folds", [])
+    load = meta["config"].get("load", {}) or {}
+    pinch = load.get("type") == "collar_pinch"
 
     # profile gallery
     prof_path = run_dir / "profiles.npz"
@@ -58,15 +62,14 @@ def plot_run(run_dir) -> list[Path]:
         pick = np.unique(np.linspace(0, n - 1, min(n, 6)).round().astype(int))
         fig, ax = plt.subplots(figsize=(7, 4.5))
         cmap = plt.get_cmap("viridis")
+        collar = collar_band(lambda k: cfg_get(meta["config"], k)) if pinch else None
         for j, i in enumerate(pick):
             r, z, c = P["r_nm"][i], P["z_nm"][i], P["C_per_nm"][i]
             coat = np.abs(c) > 0.5 * max(np.abs(c).max(), 1e-300)
             band = None
-            load = meta["config"].get("load", {}) or {}
-            if load.get("type") == "collar_pinch":
+            if collar is not None:
                 a = P["area_nm2"][i]
-                b0 = load.get("band_start") if load.get("band_start") is not None else meta["config"]["coat"]["area"]
-                band = (a >= b0) & (a <= b0 + load["band_width"])
+                band = (a >= collar[0]) & (a <= collar[1])
             col = cmap(j / max(len(pick) - 1, 1))
             for sgn in (1, -1):
                 ax.plot(sgn * r, z, color=col, lw=1.0, label=f"step {P['step'][i]}" if sgn == 1 else None)
@@ -76,7 +79,7 @@ def plot_run(run_dir) -> list[Path]:
         ax.set_aspect("equal")
         ax.set_xlabel("r (nm)")
         ax.set_ylabel("z (nm)")
-        ax.set_title(f"{name}: profiles (coat red" + (", collar orange)" if (meta["config"].get("load") or {}).get("type") == "collar_pinch" else ")"), fontsize=9)
+        ax.set_title(f"{name}: profiles (coat red" + (", collar orange)" if pinch else ")"), fontsize=9)
         ax.legend(fontsize=7, loc="lower right")
         fig.tight_layout()
         p = run_dir / "profiles.png"
@@ -117,12 +120,10 @@ def plot_run(run_dir) -> list[Path]:
     written.append(p)
 
     # loads: force and energy against the tip depth (and tip curvature for a pinch)
-    load = meta["config"].get("load", {}) or {}
     if load.get("type"):
         F = _col(rows, "force_pN")
-        Z = _col(rows, "tip_height_nm")
         against = [("tip_height_nm", "tip height Z (nm)")]
-        if load.get("type") == "collar_pinch" or load.get("control") == "tip_curvature":
+        if pinch or load.get("control") == "tip_curvature":
             against.append(("tip_curvature_per_nm", "tip curvature H(0) (1/nm)"))
         if meta["config"]["scan"]["parameter"] == "coat.area":
             against.append(("coat_area_nm2", "coat area (nm$^2$)"))

@@ -41,9 +41,7 @@ class Scene:
     @property
     def band(self) -> tuple[float, float]:
         """Collar band (nm^2 of material area)."""
-        start = self.get("load.band_start")
-        start = self.get("coat.area") if start is None else start
-        return start, start + self.get("load.band_width")
+        return cfgmod.collar_band(self.get)
 
     def with_value(self, key: str, value: float) -> "Scene":
         cfg = copy.deepcopy(self.cfg)
@@ -97,7 +95,12 @@ def scan_values(scene: Scene) -> np.ndarray:
     par = scene.get("scan.parameter")
     if par is None:
         return np.array([])
-    a, b, n = scene.get("scan.start"), scene.get("scan.stop"), scene.get("scan.steps")
-    if scene.get("scan.spacing") == "log":
-        return np.geomspace(a, b, n)
-    return np.linspace(a, b, n)
+    return grid(scene.get("scan.start"), scene.get("scan.stop"), scene.get("scan.steps"),
+                scene.get("scan.spacing"))
+
+
+def grid(start: float, stop: float, steps: int, spacing: str = "linear") -> np.ndarray:
+    """`steps` values from start to stop, both included, evenly spaced (log: in log)."""
+    if spacing == "log":
+        return np.geomspace(start, stop, steps)
+    return np.linspace(start, stop, steps)

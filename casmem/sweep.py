@@ -31,6 +31,7 @@ import numpy as np
 
 from . import config as cfgmod
 from .physics import vesiculation_number
+from .scene import grid
 
 # A fold counts as a snapthrough when H(0) rises across the jump by at least this
 # fraction of C0. Measured: real snapthroughs jump by 0.3-0.6 C0; the fold test's
@@ -58,12 +59,10 @@ class Case:
 # --------------------------------------------------------------------- planning
 def axis(cfg: dict, which: str) -> np.ndarray:
     a = cfgmod.get(cfg, f"sweep.{which}")
-    if a["spacing"] == "log":
-        if a["start"] <= 0 or a["stop"] <= 0:
-            raise cfgmod.ConfigError(f"sweep.{which}.spacing: log needs start and stop > 0 "
-                                     f"(got {a['start']:g}, {a['stop']:g})")
-        return np.geomspace(a["start"], a["stop"], a["steps"])
-    return np.linspace(a["start"], a["stop"], a["steps"])
+    if a["spacing"] == "log" and (a["start"] <= 0 or a["stop"] <= 0):
+        raise cfgmod.ConfigError(f"sweep.{which}.spacing: log needs start and stop > 0 "
+                                 f"(got {a['start']:g}, {a['stop']:g})")
+    return grid(a["start"], a["stop"], a["steps"], a["spacing"])
 
 
 def case_name(tension: float, c0: float) -> str:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .physics import c0_at_ves
 from .plots import _col, _mpl, read_summary
 
 STYLE = {  # the paper's colours (Fig. 5): blue closed, green snapthrough, red open
@@ -33,8 +34,7 @@ def phase_diagram(out: Path, cfg: dict, recs: list) -> Path:
     t = np.array([r["tension_pN_per_nm"] for r in recs])
     lam = np.geomspace(t.min() / 1.5, t.max() * 1.5, 200)
     for ves, ls, lab in ((1.0, "--", "Ves = 1"), (0.5, ":", "Ves = 0.5, 2"), (2.0, ":", None)):
-        # Ves = (C0/2) sqrt(k/lambda0)  ->  C0 = 2 Ves sqrt(lambda0/k)
-        ax.plot(lam, 2 * ves * np.sqrt(lam / k), "k" + ls, lw=1.2 if ves == 1 else 0.8, label=lab)
+        ax.plot(lam, c0_at_ves(ves, k, lam), "k" + ls, lw=1.2 if ves == 1 else 0.8, label=lab)
     c = np.array([r["spontaneous_curvature_per_nm"] for r in recs])
     pad = 0.06 * max(c.max() - c.min(), 1e-3)
     ax.set_xscale("log")

@@ -52,6 +52,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
+from casmem import config as cfgmod  # noqa: E402
+from casmem.physics import c0_at_ves, vesiculation_number  # noqa: E402
+
 KKT_MAX = 1e-8
 FI_MAX = 1e-3
 FI_MAX_FALLING = 1e-2   # ... or up to this if it falls >= 2x under mesh doubling (see `fi`)
@@ -65,7 +68,7 @@ CLASSES = ("ok", "flagged", "failed", "closed")
 BASE = {"membrane.tension": 0.02, "coat.spontaneous_curvature": 0.02,
         "coat.edge_sharpness": 20.0, "membrane.patch_radius": 400.0,
         "coat.bending_rigidity": None, "membrane.pressure": 0.0}
-K_BARE = 320.0
+K_BARE = cfgmod.SCHEMA["membrane.bending_rigidity"].default   # the config default (pN nm)
 
 # axis name -> (config key, log scale in plots)
 AXES = {
@@ -146,7 +149,6 @@ def campaign_points(quick: bool = False, seed: int = 5):
 
 def point_plan(pt):
     """(scene, targets, grid step) of a point: the targets stay below a closed bud and the patch."""
-    from casmem import config as cfgmod
     from casmem.scene import Scene
     flat = dict(BASE)
     flat.update(pt["set"])
@@ -172,10 +174,10 @@ def _rel(a, b, floor):
 def first_integral(scene, sol):
     """max |F| beyond 5/gamma of the coat edge, relative to the largest term of F."""
     from casmem.bvp import first_integral_residual
+    from casmem.check import bvp_guess
     dim = scene.dimensionless()
-    keep = np.concatenate([[True], np.diff(sol.alpha) > 0])
-    a, x, y, psi, h = (v[keep] for v in (sol.alpha, sol.x, sol.y, sol.psi, sol.h))
-    lam = np.interp(a, sol.alpha_nodes[1:], sol.tension)
+    g = bvp_guess(sol)
+    a, x, y, psi, h, lam = (g[k] for k in ("alpha", "x", "y", "psi", "h", "lam"))
     F = first_integral_residual(a, x, y, psi, h, lam, dim)
     c, k = dim.c(a), dim.k(a)
     L = x * x * np.gradient(k * (h - c), a, edge_order=2)
@@ -221,11 +223,9 @@ def mesh_doubling(scene, sol):
 def bvp_check(scene, sol, ref):
     """solve_bvp on the shape equations from the (finer) solution `ref`: (status, dH, seconds)."""
     from casmem.bvp import solve_shape_bvp
+    from casmem.check import bvp_guess
     dim = scene.dimensionless()
-    keep = np.concatenate([[True], np.diff(ref.alpha) > 0])
-    a = ref.alpha[keep]
-    g = dict(alpha=a, x=ref.x[keep], y=ref.y[keep], psi=ref.psi[keep], h=ref.h[keep],
-             lam=np.interp(a, ref.alpha_nodes[1:], ref.tension))
+    g = bvp_guess(ref)
     t = time.perf_counter()
     try:
         r = solve_shape_bvp(dim, g, edge="natural", tol=1e-6, max_nodes=30000)
@@ -287,7 +287,7 @@ def _axes_of(pt):
     return dict(tension=t, c0=c0, sharpness=flat["coat.edge_sharpness"],
                 patch=flat["membrane.patch_radius"], k_ratio=1.0 if kc is None else kc / K_BARE,
                 pressure=flat["membrane.pressure"], mesh=flat.get("mesh.intervals", 120),
-                vesiculation=0.5 * c0 * math.sqrt(K_BARE / t) if t > 0 else math.inf)
+                vesiculation=vesiculation_number(c0, K_BARE, t) if t > 0 else math.inf)
 
 
 def _run_point(pt, bvp, t0):
@@ -451,7 +451,7 @@ def plot(rows, out):
                                "neck stop (5 nm)", "failed step")):
         ax.scatter([], [], c="k", marker=m, s=20, label=lab)
     ts = np.geomspace(1e-4, 1, 50)
-    ax.plot(ts, 2 * np.sqrt(ts / K_BARE), "k--", lw=0.8, label="Ves = 1")
+    ax.plot(ts, c0_at_ves(1.0, K_BARE, ts), "k--", lw=0.8, label="Ves = 1")
     ax.set_xscale("log")
     ax.set_ylim(-0.003, 0.056)
     ax.set_xlabel("tension (pN/nm)")
