@@ -25,6 +25,7 @@ from casmem import config as cfgmod
 from casmem.scene import Scene
 from casmem.solver import SceneSolver
 from casmem.bvp import solve_shape_bvp
+from casmem.check import bvp_guess
 
 TENSIONS = (0.002, 0.02)
 AREAS = (10000.0, 18000.0)
@@ -77,13 +78,6 @@ def timed_nlp(tension, area, n, d, cache):
         sol = solver.solve(sc, warm)
         best = min(best, time.perf_counter() - t)
     return sol, best
-
-
-def bvp_guess(sol):
-    keep = np.concatenate([[True], np.diff(sol.alpha) > 0])
-    a = sol.alpha[keep]
-    return dict(alpha=a, x=sol.x[keep], y=sol.y[keep], psi=sol.psi[keep], h=sol.h[keep],
-                lam=np.interp(a, sol.alpha_nodes[1:], sol.tension))
 
 
 def main(argv=None):

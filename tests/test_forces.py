@@ -65,7 +65,7 @@ def test_multiplier_is_first_integral_force(kind):
     from scipy.integrate import cumulative_trapezoid
     from casmem.bvp import first_integral_residual
     from casmem.physics import area_to_alpha, coat_switch
-    from test_nlp_vs_bvp import bvp_guess
+    from casmem.check import bvp_guess
     sc = make_scene(**{**BASE, "mesh.intervals": 160, "load.type": kind, "load.control": "displacement"})
     sv = SceneSolver(sc)
     free = sv.free_start(sc)

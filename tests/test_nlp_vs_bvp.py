@@ -14,6 +14,7 @@ from casmem.solver import SceneSolver
 from casmem.bvp import solve_shape_bvp, first_integral_residual
 from casmem.linear import linear_solution
 from casmem.bvp import guess_from_linear
+from casmem.check import bvp_guess
 
 # a coat-growing point: lambda0 = 0.02 pN/nm, 10000 nm^2 of coat, C0 = 0.02 1/nm, alpha_max 200
 GROW = {"membrane.tension": 0.02, "coat.area": 10000.0, "coat.spontaneous_curvature": 0.02,
@@ -28,15 +29,6 @@ def _solve(flat, gamma=None):
     sol = SceneSolver(sc).solve(sc)
     assert sol.converged, sol.message
     return sc, sol
-
-
-def bvp_guess(sol):
-    """A solve_bvp guess from an NLP solution (alpha strictly increasing, tension interpolated
-    from the nodes to the collocation points)."""
-    keep = np.concatenate([[True], np.diff(sol.alpha) > 0])
-    a = sol.alpha[keep]
-    return dict(alpha=a, x=sol.x[keep], y=sol.y[keep], psi=sol.psi[keep], h=sol.h[keep],
-                lam=np.interp(a, sol.alpha_nodes[1:], sol.tension))
 
 
 def collocation_moment(sol, dim):
