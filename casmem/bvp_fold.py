@@ -53,7 +53,8 @@ import numpy as np
 from scipy.integrate import solve_bvp
 from scipy.optimize import minimize_scalar
 
-from .bvp import BVPResult, _pole_taylor, edge_residual, pole_series, shape_rhs, with_pole
+from .bvp import (BVPResult, _gauss_integral, _pole_taylor, edge_residual, pole_series, shape_rhs,
+                  with_pole)
 from .physics import Dimensionless, KBT_PN_NM, alpha_to_area
 
 __all__ = ["AreaResult", "EdgeMap", "solve_area_for_tip_curvature", "guess_from_result",
@@ -64,32 +65,23 @@ __all__ = ["AreaResult", "EdgeMap", "solve_area_for_tip_curvature", "guess_from_
 class AreaResult:
     """The shape BVP at prescribed h0 with the coat area as the unknown.
 
-    alpha0: coat area / (2 pi R0^2); coat_area_nm2 the same in nm^2; dim: the scene with that
+    alpha0: coat area / (2 pi R0^2) (coat_area_nm2: the same in nm^2); dim: the scene with that
     alpha0; bvp: the solution (arrays over alpha starting at the pole, energies with that
     alpha0, the tip values; bvp.tip_curvature is the prescribed h0); bvp_tol: solve_bvp's tol.
     """
     h0: float
     alpha0: float
-    coat_area_nm2: float
     dim: Dimensionless
     bvp: BVPResult
     bvp_tol: float = float("nan")
 
     @property
-    def status(self) -> int:
-        return self.bvp.status
+    def coat_area_nm2(self) -> float:
+        return alpha_to_area(self.alpha0, self.dim.R0)
 
     @property
     def success(self) -> bool:
         return self.bvp.status == 0
-
-    @property
-    def seconds(self) -> float:
-        return self.bvp.seconds
-
-    @property
-    def tip_curvature_per_nm(self) -> float:
-        return self.h0 / self.dim.R0
 
 
 def guess_from_result(r, alpha=None) -> dict:
@@ -193,28 +185,31 @@ class SolutionInS:
         return self.sol_sigma(self.emap.sigma(s, self.alpha0))
 
 
-def _energies_sigma(sol, sig_nodes, emap, dim, s_a, h0, x_edge, npts=5):
-    """casmem.bvp.energies_from_solution, integrated in sigma (ds = s'(sigma) dsigma)."""
-    g, w = np.polynomial.legendre.leggauss(npts)
-    a_, b_ = sig_nodes[:-1], sig_nodes[1:]
-    mid, half = 0.5 * (a_ + b_), 0.5 * (b_ - a_)
-    sq = (mid[:, None] + half[:, None] * g[None, :]).ravel()
-    Y = sol(sq)
-    s = emap.s(sq, dim.alpha0)
-    jac = emap.ds(sq, dim.alpha0)
-    al = 0.5 * s * s
+def _energies_sigma(sol, sig_nodes, emap, dim, s_a, h0, x_edge):
+    """casmem.bvp.energies_from_solution, integrated in sigma (ds = s'(sigma) dsigma) by its
+    quadrature (casmem.bvp._gauss_integral, 5-point Gauss-Legendre per interval)."""
+    def integral(f):
+        """int f(s, Y) ds = int f(s(sigma), Y) s'(sigma) dsigma."""
+        def in_sigma(sig, Y):
+            return f(emap.s(sig, dim.alpha0), Y) * emap.ds(sig, dim.alpha0)
+        return _gauss_integral(sol, sig_nodes, in_sigma)
 
-    def integral(vals):
-        return float(np.sum(half * ((vals * jac).reshape(len(a_), npts) @ w)))
+    def helf(s, Y):
+        al = 0.5 * s * s
+        return dim.k(al) * (Y[3] - dim.c(al)) ** 2 * s
+
+    def h2(s, Y):
+        return dim.k(0.5 * s * s) * Y[3] ** 2 * s
 
     a0 = 0.5 * s_a ** 2
     c0p, k0p = float(dim.c(0.0)), float(dim.k(0.0))
-    helfrich = integral(dim.k(al) * (Y[3] - dim.c(al)) ** 2 * s) + k0p * (h0 - c0p) ** 2 * a0
-    bending = integral(dim.k(al) * Y[3] ** 2 * s) + k0p * h0 ** 2 * a0
+    helfrich = integral(helf) + k0p * (h0 - c0p) ** 2 * a0
+    bending = integral(h2) + k0p * h0 ** 2 * a0
     tension = dim.lam0 * (dim.alpha_max - 0.5 * x_edge ** 2)
     pressure = 0.0
     if dim.pressure != 0.0:
-        pressure = 0.5 * dim.pressure * (integral(Y[0] * np.sin(Y[2]) * s) + h0 * s_a ** 4 / 4.0)
+        pressure = 0.5 * dim.pressure * (integral(lambda s, Y: Y[0] * np.sin(Y[2]) * s)
+                                         + h0 * s_a ** 4 / 4.0)
     return dict(helfrich=helfrich, bending_H2=bending, tension=tension, pressure=pressure,
                 total=helfrich + tension + pressure)
 
@@ -313,23 +308,12 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
         Y0[:, near] = pole_series(emap.s(mesh[near], a_start), h0, P0[0], P0[1], dim.pressure,
                                   *_pole_taylor(dim_s), order=series_order)
 
-    cache = {}
-
-    def scene(a0):
-        a0 = float(a0)
-        d = cache.get(a0)
-        if d is None:
-            if len(cache) > 64:
-                cache.clear()
-            d = cache[a0] = replace(dim, alpha0=a0)
-        return d
-
     def fun(sig, Y, P):
         a0 = P[2]
-        return shape_rhs(emap.s(sig, a0), Y, scene(a0)) * emap.ds(sig, a0)
+        return shape_rhs(emap.s(sig, a0), Y, replace(dim, alpha0=float(a0))) * emap.ds(sig, a0)
 
     def bc(Ya, Yb, P):
-        d = scene(P[2])
+        d = replace(dim, alpha0=float(P[2]))
         s_a = float(emap.s(s_eps, P[2]))
         ser = pole_series(s_a, h0, P[0], P[1], d.pressure, *_pole_taylor(d), order=series_order)
         return np.concatenate([Ya - ser, edge_residual(Yb, d, edge)])
@@ -349,8 +333,7 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
                   edge_tension=float(Yn[5, -1]), energies=en, n_nodes=int(len(sig_n)),
                   seconds=time.perf_counter() - t_start, edge=edge, s_eps=s_a,
                   sol=SolutionInS(res.sol, emap, a0))
-    return AreaResult(h0=h0, alpha0=a0, coat_area_nm2=alpha_to_area(a0, dim.R0), dim=dim_f, bvp=b,
-                      bvp_tol=tol)
+    return AreaResult(h0=h0, alpha0=a0, dim=dim_f, bvp=b, bvp_tol=tol)
 
 
 # ----------------------------------------------------------------------------- along the branch

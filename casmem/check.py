@@ -124,13 +124,13 @@ def rebuild(base, path) -> Item:
     start (the older warm-start files: converges in one IPOPT iteration, H(0) unchanged to 1e-14)."""
     from . import outputs
     step = int(Path(path).stem.split("_")[1])
+    unreadable = f"unreadable checkpoint {Path(path).name}"
     try:
         with np.load(path, allow_pickle=False) as z:
             files = set(z.files)
             value = float(z["scan_value"]) if "scan_value" in files else float("nan")
-            warm = {k: np.array(z[k]) for k in ("w", "lam_g", "lam_x", "alpha_nodes") if k in files}
     except Exception as exc:     # a damaged file: a row, not a crash
-        return Item(step, None, base, None, f"unreadable checkpoint {Path(path).name}: {exc}")
+        return Item(step, None, base, None, f"{unreadable}: {exc}")
     value = None if not math.isfinite(value) else value
     scene = _scene_at(base, value)
     if "record" in files:
@@ -140,6 +140,11 @@ def rebuild(base, path) -> Item:
             if not sol.converged:
                 return Item(step, value, scene, None, f"the step failed in the run: {sol.message}")
             return Item(step, value, scene, sol)
+    try:                         # no usable record: the warm start
+        with np.load(path, allow_pickle=False) as z:
+            warm = {k: np.array(z[k]) for k in ("w", "lam_g", "lam_x", "alpha_nodes") if k in files}
+    except Exception as exc:
+        return Item(step, None, base, None, f"{unreadable}: {exc}")
     if len(warm) < 4:
         return Item(step, value, scene, None, f"{Path(path).name} holds no solution (w, lam_g, lam_x, alpha_nodes)")
     from .solver import problem_for
@@ -213,9 +218,8 @@ def first_integral_terms(alpha, x, psi, h, lam, dim):
     balances; |F| / scale is 0 for an equilibrium, ~1 for a shape far from one).
     L = x^2 d[k (h - c)]/dalpha by finite differences."""
     from .bvp import first_integral_residual
+    F = first_integral_residual(alpha, x, np.zeros_like(x), psi, h, lam, dim)   # its default L
     c, k = dim.c(alpha), dim.k(alpha)
-    L = x * x * np.gradient(k * (h - c), alpha, edge_order=2)
-    F = first_integral_residual(alpha, x, np.zeros_like(x), psi, h, lam, dim, L=L)
     sp = np.sin(psi)
     terms = (np.abs(x * sp * (lam + k * (h - c) ** 2)) + np.abs(k * (h - c) * sp * (2.0 * x * h - sp))
              + np.abs(0.5 * dim.pressure * x * x))
@@ -437,7 +441,7 @@ def _main_external(args, target: Path, run: bool, steps: Optional[list]) -> int:
     """`casmem check TARGET --external CSV`: the meridian against casmem's solution of TARGET."""
     from .scene import scene_from_config
     ext = Path(args.external)
-    read_meridian_csv(ext)                    # bad CSV: exit 2 before any solve
+    data = read_meridian_csv(ext)             # bad CSV: exit 2 before any solve
     if run:
         meta, base, ckpts = load_run(target)
         pick = steps or [max(ckpts)]
@@ -456,7 +460,7 @@ def _main_external(args, target: Path, run: bool, steps: Optional[list]) -> int:
         config = scene.cfg
         if at is not None and scene.get("scan.parameter") is not None:
             scene = scene.with_value(scene.get("scan.parameter"), at)
-    row = external_check(ext, scene, sol, msg, noise=args.noise)
+    row = external_check(ext, scene, sol, msg, noise=args.noise, data=data)
     csv_p, json_p = out_paths(args.out, ext.parent, ext.stem + ".check")
     write_report([row], EXTERNAL_COLUMNS, provenance(
         kind="external", target=str(target), external=str(ext), at=args.at, config=config,

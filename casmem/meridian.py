@@ -258,18 +258,19 @@ def meridian_report(m: Meridian, scene) -> dict:
     unit = 2.0 * math.pi * R0 ** 2            # area per unit alpha (nm^2)
 
     def area_antiderivative(tt):
+        """(the antiderivative, the geometry at tt)."""
         g = m.geometry(tt)
-        return make_interp_spline(tt, 2.0 * math.pi * g["r"] * g["v"], k=5).antiderivative()
+        return make_interp_spline(tt, 2.0 * math.pi * g["r"] * g["v"], k=5).antiderivative(), g
 
     tt = np.unique(np.concatenate([m.t, (m.t[:-1, None] + np.diff(m.t)[:, None] * np.linspace(0, 1, 5)[None, 1:-1]).ravel()]))
-    A = area_antiderivative(tt)
+    A, gd = area_antiderivative(tt)
     a_tt = A(tt) / unit
     band = dim.alpha0 + np.linspace(-15.0, 15.0, 400) / dim.gamma
     band = band[(band > a_tt[0]) & (band < a_tt[-1])]
     if band.size:
         tt = np.unique(np.concatenate([tt, np.interp(band, a_tt, tt)]))
         tt = tt[np.concatenate([[True], np.diff(tt) > 1e-12 * m.T])]
-        A = area_antiderivative(tt)
+        A, gd = area_antiderivative(tt)
     gq, wq = np.polynomial.legendre.leggauss(5)
     lo, hi = tt[:-1], tt[1:]
     tq = (((lo + hi) / 2)[:, None] + ((hi - lo) / 2)[:, None] * gq).ravel()
@@ -296,8 +297,7 @@ def meridian_report(m: Meridian, scene) -> dict:
         energy_pressure_kBT=pressure / kbt, energy_total_kBT=(helf + tension + pressure) / kbt,
         energy_bending_H2_kBT=bend / kbt)
     # --- force balance (dimensionless: lengths R0, rigidities k_bare, tension k_bare / R0^2)
-    gd = m.geometry(tt)
-    ad = A(tt) / unit
+    ad = A(tt) / unit            # gd: the geometry at tt, from area_antiderivative
     hd = _mean_curvature(gd) * R0
     cd, kd = dim.c(ad), dim.k(ad)
     # d lambda / dt (t in nm) = (d lambda / d alpha)(d alpha / dt), d alpha / dt = r v / R0^2
@@ -305,14 +305,16 @@ def meridian_report(m: Meridian, scene) -> dict:
     Lam = make_interp_spline(tt, dlam_dt, k=5).antiderivative()
     lam_edge = dim.lam0 + kd[-1] * (hd[-1] ** 2 - cd[-1] ** 2)
 
-    def fields(t):
-        g = m.geometry(t)
-        a = A(t) / unit
+    def fields(t, g=None, a=None, H=None):
+        """The fields at t; g = m.geometry(t), a = A(t) / unit, H = _mean_curvature(g) if held."""
+        if g is None:
+            g, a = m.geometry(t), A(t) / unit
+            H = _mean_curvature(g)
         return dict(v=g["v"], x=g["r"] / R0, psi=g["psi"], kap=g["kappa"] * R0,
-                    h=_mean_curvature(g) * R0, c=dim.c(a), k=dim.k(a),
+                    h=H * R0, c=dim.c(a), k=dim.k(a),
                     lam=lam_edge - (Lam(m.T) - Lam(t)))
 
-    out.update(weak_force_balance(fields, m.T, R0, dim.pressure, fields(tq)))
+    out.update(weak_force_balance(fields, m.T, R0, dim.pressure, fields(tq, g, aq, H)))
     # does the sampling resolve the coat edge (C changes over 1/gamma of alpha there)?
     a_data = A(m.t) / unit
     out["coat_edge_width_nm"] = out["coat_edge_spacing_nm"] = ""
@@ -416,10 +418,11 @@ EXTERNAL_COLUMNS = [
 ]
 
 
-def external_check(path, scene, solution, casmem_message="", noise=None) -> dict:
+def external_check(path, scene, solution, casmem_message="", noise=None, data=None) -> dict:
     """The external meridian in `path` against `scene` and casmem's `solution` of it (None if
-    casmem has none: then only the scene's own criteria are judged)."""
-    r, z, note = read_meridian_csv(path)
+    casmem has none: then only the scene's own criteria are judged). data: read_meridian_csv(path)
+    if the caller has already read it."""
+    r, z, note = read_meridian_csv(path) if data is None else data
     m = Meridian(r, z, noise=noise)
     rep = meridian_report(m, scene)
     patch = math.pi * scene.get("membrane.patch_radius") ** 2

@@ -28,6 +28,7 @@ from casmem import config as cfgmod
 from casmem.bvp import solve_shape_bvp
 from casmem.bvp_fold import (FoldSolveError, guess_from_result, locate_fold, narrow_bracket,
                              walk_tip_curvature)
+from casmem.check import bvp_guess
 from casmem.physics import vesiculation_number
 from casmem.scene import Scene
 from casmem.solver import SceneSolver
@@ -42,10 +43,7 @@ def nlp_guess(sc):
     sol = SceneSolver(sc).solve(sc)
     if not sol.converged:
         raise SystemExit(f"NLP at 20,000 nm^2 did not converge: {sol.message}")
-    keep = np.concatenate([[True], np.diff(sol.alpha) > 0])
-    a = sol.alpha[keep]
-    g = dict(alpha=a, x=sol.x[keep], y=sol.y[keep], psi=sol.psi[keep], h=sol.h[keep],
-             lam=np.interp(a, sol.alpha_nodes[1:], sol.tension))
+    g = bvp_guess(sol)
     return sol, g
 
 

@@ -14,6 +14,7 @@ from casmem import config as cfgmod
 from casmem.bvp import solve_shape_bvp
 from casmem.bvp_fold import (guess_from_result, locate_fold, narrow_bracket,
                              solve_area_for_tip_curvature, walk_tip_curvature)
+from casmem.check import bvp_guess
 from casmem.physics import area_to_alpha
 from casmem.scene import Scene
 from casmem.solver import SceneSolver
@@ -25,10 +26,7 @@ def _nlp_guess(flat):
     sc = Scene(cfgmod.resolve({}, flat))
     sol = SceneSolver(sc).solve(sc)
     assert sol.converged, sol.message
-    keep = np.concatenate([[True], np.diff(sol.alpha) > 0])
-    a = sol.alpha[keep]
-    g = dict(alpha=a, x=sol.x[keep], y=sol.y[keep], psi=sol.psi[keep], h=sol.h[keep],
-             lam=np.interp(a, sol.alpha_nodes[1:], sol.tension))
+    g = bvp_guess(sol)
     return sc, sol, g
 
 
