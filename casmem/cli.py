@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from . import config as cfgmod
+from .model import config as cfgmod
 
 
 def _out_dir(cfg: dict, out):
@@ -18,11 +18,11 @@ def _out_dir(cfg: dict, out):
 
 
 def cmd_run(args) -> int:
-    from .scene import scene_from_config
+    from .model.scene import scene_from_config
     scene = scene_from_config(args.config, args.set)      # ConfigError before any solve
-    from .continuation import Continuation
-    from .outputs import RunWriter
-    from .plots import plot_run
+    from .solvers.continuation import Continuation
+    from .io.rundir import RunWriter
+    from .io.plots import plot_run
 
     if scene.get("scan.trace") and getattr(args, "resume", False):
         raise cfgmod.ConfigError("--resume: a traced scan (scan.trace: true) cannot be resumed yet; "
@@ -38,7 +38,7 @@ def cmd_run(args) -> int:
         return 0
     t0 = time.perf_counter()
     if scene.get("scan.trace"):
-        from .trace import Tracer
+        from .solvers.trace import Tracer
         cont = Tracer(scene, writer=writer, progress=not args.quiet)
     else:
         cont = Continuation(scene, writer=writer, progress=not args.quiet)
@@ -78,7 +78,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import run_sweep, main_summary
+    from .sweeps.runner import run_sweep, main_summary
     ov = list(args.set)
     if args.workers is not None:
         ov.append(f"sweep.workers={args.workers}")
@@ -92,7 +92,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from .check import main_check
+    from .verify.check import main_check
     return main_check(args)
 
 

@@ -21,11 +21,11 @@ import time
 
 import numpy as np
 
-from casmem import config as cfgmod
-from casmem.scene import Scene
-from casmem.solver import SceneSolver
-from casmem.bvp import solve_shape_bvp
-from casmem.check import bvp_guess
+from casmem.model import config as cfgmod
+from casmem.model.scene import Scene
+from casmem.solvers.scene_solver import SceneSolver
+from casmem.verify.bvp import solve_shape_bvp
+from casmem.verify.check import bvp_guess
 
 TENSIONS = (0.002, 0.02)
 AREAS = (10000.0, 18000.0)

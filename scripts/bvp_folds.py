@@ -24,14 +24,14 @@ import time
 
 import numpy as np
 
-from casmem import config as cfgmod
-from casmem.bvp import solve_shape_bvp
-from casmem.bvp_fold import (FoldSolveError, guess_from_result, locate_fold, narrow_bracket,
+from casmem.model import config as cfgmod
+from casmem.verify.bvp import solve_shape_bvp
+from casmem.verify.bvp_fold import (FoldSolveError, guess_from_result, locate_fold, narrow_bracket,
                              walk_tip_curvature)
-from casmem.check import bvp_guess
-from casmem.physics import vesiculation_number
-from casmem.scene import Scene
-from casmem.solver import SceneSolver
+from casmem.verify.check import bvp_guess
+from casmem.model.physics import vesiculation_number
+from casmem.model.scene import Scene
+from casmem.solvers.scene_solver import SceneSolver
 
 SCENE = {"membrane.tension": 0.02, "coat.area": 20000.0}
 STEP_H0 = 0.005          # walk step in h0 = H(0) R0 (H(0) step 2.5e-4 1/nm)

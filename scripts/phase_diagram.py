@@ -19,8 +19,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from casmem import config as cfgmod  # noqa: E402
-from casmem.sweep import CLASSES, VES_BAND, main_summary, run_sweep, ves_check  # noqa: E402
+from casmem.model import config as cfgmod  # noqa: E402
+from casmem.sweeps.runner import CLASSES, VES_BAND, main_summary, run_sweep, ves_check  # noqa: E402
 
 
 def report(res, cfg, wall) -> str:

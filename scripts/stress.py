@@ -52,8 +52,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from casmem import config as cfgmod  # noqa: E402
-from casmem.physics import c0_at_ves, vesiculation_number  # noqa: E402
+from casmem.model import config as cfgmod  # noqa: E402
+from casmem.model.physics import c0_at_ves, vesiculation_number  # noqa: E402
 
 KKT_MAX = 1e-8
 FI_MAX = 1e-3
@@ -149,7 +149,7 @@ def campaign_points(quick: bool = False, seed: int = 5):
 
 def point_plan(pt):
     """(scene, targets, grid step) of a point: the targets stay below a closed bud and the patch."""
-    from casmem.scene import Scene
+    from casmem.model.scene import Scene
     flat = dict(BASE)
     flat.update(pt["set"])
     c0 = flat["coat.spontaneous_curvature"]
@@ -173,8 +173,8 @@ def _rel(a, b, floor):
 
 def first_integral(scene, sol):
     """max |F| beyond 5/gamma of the coat edge, relative to the largest term of F."""
-    from casmem.bvp import first_integral_residual
-    from casmem.check import bvp_guess
+    from casmem.verify.bvp import first_integral_residual
+    from casmem.verify.check import bvp_guess
     dim = scene.dimensionless()
     g = bvp_guess(sol)
     a, x, y, psi, h, lam = (g[k] for k in ("alpha", "x", "y", "psi", "h", "lam"))
@@ -204,8 +204,8 @@ def observables(scene, sol):
 
 def mesh_doubling(scene, sol):
     """Re-solve on 2N intervals, warm-started from sol: (status, dH, dz, dE, seconds, sol2N)."""
-    from casmem.scene import Scene
-    from casmem.solver import SceneSolver
+    from casmem.model.scene import Scene
+    from casmem.solvers.scene_solver import SceneSolver
     cfg = copy.deepcopy(scene.cfg)
     cfg["mesh"]["intervals"] = 2 * scene.get("mesh.intervals")
     sc2 = Scene(cfg)
@@ -222,8 +222,8 @@ def mesh_doubling(scene, sol):
 
 def bvp_check(scene, sol, ref):
     """solve_bvp on the shape equations from the (finer) solution `ref`: (status, dH, seconds)."""
-    from casmem.bvp import solve_shape_bvp
-    from casmem.check import bvp_guess
+    from casmem.verify.bvp import solve_shape_bvp
+    from casmem.verify.check import bvp_guess
     dim = scene.dimensionless()
     g = bvp_guess(ref)
     t = time.perf_counter()
@@ -291,7 +291,7 @@ def _axes_of(pt):
 
 
 def _run_point(pt, bvp, t0):
-    from casmem.continuation import Continuation
+    from casmem.solvers.continuation import Continuation
     scene, targets, step = point_plan(pt)
     cont = Continuation(scene, progress=False).run()
     wall = time.perf_counter() - t0

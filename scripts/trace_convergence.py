@@ -14,9 +14,9 @@ import csv
 import time
 from pathlib import Path
 
-from casmem import config as cfgmod
-from casmem.scene import Scene
-from casmem.trace import Tracer
+from casmem.model import config as cfgmod
+from casmem.model.scene import Scene
+from casmem.solvers.trace import Tracer
 
 
 def trace(n: int, start: float):

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from casmem import config as cfgmod
-from casmem.scene import Scene
-from casmem.solver import SceneSolver
+from casmem.model import config as cfgmod
+from casmem.model.scene import Scene
+from casmem.solvers.scene_solver import SceneSolver
 
 
 def make_scene(**flat):

@@ -10,14 +10,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from casmem import config as cfgmod
-from casmem.bvp import solve_shape_bvp
-from casmem.bvp_fold import (guess_from_result, locate_fold, narrow_bracket,
+from casmem.model import config as cfgmod
+from casmem.verify.bvp import solve_shape_bvp
+from casmem.verify.bvp_fold import (guess_from_result, locate_fold, narrow_bracket,
                              solve_area_for_tip_curvature, walk_tip_curvature)
-from casmem.check import bvp_guess
-from casmem.physics import area_to_alpha
-from casmem.scene import Scene
-from casmem.solver import SceneSolver
+from casmem.verify.check import bvp_guess
+from casmem.model.physics import area_to_alpha
+from casmem.model.scene import Scene
+from casmem.solvers.scene_solver import SceneSolver
 
 INTERMEDIATE = {"membrane.tension": 0.02, "coat.area": 20000.0}
 
@@ -88,7 +88,7 @@ def test_round_trip_at_another_tip_curvature(open_bud):
 def test_open_and_closed_folds_match_the_tracer():
     """Both snapthrough folds at lambda0 = 0.02 pN/nm: the BVP (natural edge condition, the
     one of the energy the tracer minimizes) against casmem.trace.Tracer, to 1e-4 in area."""
-    from casmem.trace import Tracer
+    from casmem.solvers.trace import Tracer
 
     sc, sol, g = _nlp_guess(INTERMEDIATE)
     dim = sc.dimensionless()

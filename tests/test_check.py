@@ -15,9 +15,10 @@ import shutil
 import numpy as np
 import pytest
 
-from casmem import check, config as cfgmod, meridian
+from casmem.model import config as cfgmod
+from casmem.verify import check, meridian
 from casmem.cli import main
-from casmem.scene import Scene
+from casmem.model.scene import Scene
 
 CONFIG = "configs/coat-growth-low-tension.yaml"
 SHORT = ["--set", "scan.start=4000", "--set", "scan.stop=12000", "--set", "scan.steps=3"]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from casmem import config as cfgmod
+from casmem.model import config as cfgmod
 from casmem.cli import main
 
 

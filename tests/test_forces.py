@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from conftest import make_scene
-from casmem.solver import SceneSolver
+from casmem.solvers.scene_solver import SceneSolver
 
 BASE = {"membrane.tension": 0.02, "coat.area": 17593.0, "mesh.intervals": 80}
 
@@ -63,9 +63,9 @@ def test_multiplier_is_first_integral_force(kind):
     -F (all of it) for the tip pull, -F times the coat area fraction inside the cut for the
     coat pull, and zero for the radial collar pinch (it has no vertical component)."""
     from scipy.integrate import cumulative_trapezoid
-    from casmem.bvp import first_integral_residual
-    from casmem.physics import area_to_alpha, coat_switch
-    from casmem.check import bvp_guess
+    from casmem.verify.bvp import first_integral_residual
+    from casmem.model.physics import area_to_alpha, coat_switch
+    from casmem.verify.check import bvp_guess
     sc = make_scene(**{**BASE, "mesh.intervals": 160, "load.type": kind, "load.control": "displacement"})
     sv = SceneSolver(sc)
     free = sv.free_start(sc)

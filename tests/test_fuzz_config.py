@@ -14,9 +14,9 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, assume, event, given, settings, strategies as st
 
-from casmem import config as cfgmod
+from casmem.model import config as cfgmod
 from casmem.cli import main
-from casmem.config import SCANNABLE, SCHEMA, SECTIONS, ConfigError
+from casmem.model.config import SCANNABLE, SCHEMA, SECTIONS, ConfigError
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 SLOWER = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -485,8 +485,8 @@ def valid_configs(draw):
 @settings(max_examples=40, deadline=None)
 @given(valid_configs())
 def test_valid_configs_resolve_and_build(raw):
-    from casmem.scene import Scene, scan_values
-    from casmem.solver import SceneSolver
+    from casmem.model.scene import Scene, scan_values
+    from casmem.solvers.scene_solver import SceneSolver
     cfg = cfgmod.resolve(raw)
     scene = Scene(cfg)
     scene.dimensionless()

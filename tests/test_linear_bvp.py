@@ -12,9 +12,9 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
 
-from casmem.physics import Dimensionless
-from casmem.linear import linear_solution
-from casmem.bvp import (solve_shape_bvp, guess_from_linear, first_integral_residual,
+from casmem.model.physics import Dimensionless
+from casmem.verify.linear import linear_solution
+from casmem.verify.bvp import (solve_shape_bvp, guess_from_linear, first_integral_residual,
                         pole_series, shape_rhs, _pole_taylor)
 
 K_BARE = 320.0          # pN nm

@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from casmem import config as cfgmod
-from casmem.scene import Scene
-from casmem.solver import SceneSolver
-from casmem.bvp import solve_shape_bvp, first_integral_residual
-from casmem.linear import linear_solution
-from casmem.bvp import guess_from_linear
-from casmem.check import bvp_guess
+from casmem.model import config as cfgmod
+from casmem.model.scene import Scene
+from casmem.solvers.scene_solver import SceneSolver
+from casmem.verify.bvp import solve_shape_bvp, first_integral_residual
+from casmem.verify.linear import linear_solution
+from casmem.verify.bvp import guess_from_linear
+from casmem.verify.check import bvp_guess
 
 # a coat-growing point: lambda0 = 0.02 pN/nm, 10000 nm^2 of coat, C0 = 0.02 1/nm, alpha_max 200
 GROW = {"membrane.tension": 0.02, "coat.area": 10000.0, "coat.spontaneous_curvature": 0.02,

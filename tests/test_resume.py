@@ -25,8 +25,8 @@ import pytest
 import yaml
 
 from casmem.cli import main
-from casmem.nlp import Solution
-from casmem.outputs import (TMP_SUFFIX, read_checkpoint, remove_temp_files, solution_arrays,
+from casmem.transcription.nlp import Solution
+from casmem.io.rundir import (TMP_SUFFIX, read_checkpoint, remove_temp_files, solution_arrays,
                              solution_from_arrays)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -195,9 +195,9 @@ def test_resume_keeps_the_consecutive_failure_count(tmp_path):
 
 def test_sigint_in_process_stops_between_steps_and_resumes(reference, tmp_path):
     """SIGINT while the scan runs (even inside IPOPT) ends it cleanly; resume completes it."""
-    from casmem.continuation import Continuation
-    from casmem.outputs import RunWriter
-    from casmem.scene import scene_from_config
+    from casmem.solvers.continuation import Continuation
+    from casmem.io.rundir import RunWriter
+    from casmem.model.scene import scene_from_config
     cfg, ref = reference
     scene = scene_from_config(cfg)
     out = tmp_path / "out"
@@ -285,7 +285,7 @@ def test_kill_at_a_random_moment_then_resume(reference, tmp_path, sig):
 WRITER = """
 import sys
 from pathlib import Path
-from casmem.outputs import atomic_write
+from casmem.io.rundir import atomic_write
 p, i = Path(sys.argv[1]), 0
 while True:
     atomic_write(p, bytes([65 + i % 2]) * 3_000_000)

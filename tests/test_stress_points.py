@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 
-from casmem.bvp import solve_shape_bvp
+from casmem.verify.bvp import solve_shape_bvp
 from conftest import make_scene
-from casmem.solver import SceneSolver
+from casmem.solvers.scene_solver import SceneSolver
 
 
 def bvp_of(scene, sol, tol=1e-8):

@@ -5,8 +5,8 @@ import math
 
 import pytest
 
-from casmem import config as cfgmod
-from casmem import sweep as sw
+from casmem.model import config as cfgmod
+from casmem.sweeps import runner as sw
 
 K = 320.0
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from conftest import make_scene
-from casmem.solver import SceneSolver
-from casmem.stability import free_inertia
-from casmem.trace import Tracer
+from casmem.solvers.scene_solver import SceneSolver
+from casmem.solvers.stability import free_inertia
+from casmem.solvers.trace import Tracer
 
 TRACE = {"membrane.tension": 0.02, "coat.spontaneous_curvature": 0.02, "scan.parameter": "coat.area",
          "scan.start": 15000.0, "scan.stop": 31416.0, "scan.steps": 60,
@@ -117,7 +117,7 @@ def test_folds_converge_under_mesh_refinement(traced):
 def test_plain_continuation_brackets_the_traced_open_fold(traced):
     """Plain continuation in coat area (no control) jumps at the open-branch fold: the traced
     fold must lie in the bracket it finds."""
-    from casmem.continuation import Continuation
+    from casmem.solvers.continuation import Continuation
     _, tr = traced
     sc = make_scene(**{**TRACE, "coat.area": 19000.0, "scan.start": 19000.0, "scan.stop": 21000.0,
                        "scan.steps": 11})

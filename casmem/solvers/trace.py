@@ -33,11 +33,11 @@ from typing import Optional
 
 import numpy as np
 
-from .continuation import Interrupts
-from .nlp import Solution
-from .outputs import profile_arrays, solution_row
-from .scene import Scene
-from .solver import SceneSolver
+from ..solvers.continuation import Interrupts
+from ..transcription.nlp import Solution
+from ..io.rundir import profile_arrays, solution_row
+from ..model.scene import Scene
+from ..solvers.scene_solver import SceneSolver
 
 FTOL = 1e-10        # |F| (units of 2 pi k0 / R0) that counts as a free equilibrium
 VREL_TOL = 1e-10    # relative change of v that ends the secant

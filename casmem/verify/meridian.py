@@ -19,7 +19,7 @@ from typing import Optional
 
 import numpy as np
 
-from .check_report import CheckError
+from ..verify.report import CheckError
 
 SMOOTH_NM = 1e-6   # below this estimated noise the data count as smooth (see Meridian)
 FIT_NM = 1e-4      # a least-squares fit of smooth data must pass this close to every point

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import collar_band, get as cfg_get
+from ..model.config import collar_band, get as cfg_get
 
 
 def _mpl():

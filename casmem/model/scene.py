@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import config as cfgmod
-from .mesh import MeshSpec
-from .nlp import Structure
-from .physics import Dimensionless, R0_NM, KBT_PN_NM, area_to_alpha
+from ..model import config as cfgmod
+from ..transcription.mesh import MeshSpec
+from ..transcription.nlp import Structure
+from ..model.physics import Dimensionless, R0_NM, KBT_PN_NM, area_to_alpha
 
 BOLTZMANN_PN_NM_PER_K = 1.380649e-2
 

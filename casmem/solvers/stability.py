@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .nlp import Solution
-from .scene import Scene
-from .solver import SceneSolver
+from ..transcription.nlp import Solution
+from ..model.scene import Scene
+from ..solvers.scene_solver import SceneSolver
 
 
 @dataclass(frozen=True)

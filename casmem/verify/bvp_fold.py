@@ -53,9 +53,9 @@ import numpy as np
 from scipy.integrate import solve_bvp
 from scipy.optimize import minimize_scalar
 
-from .bvp import (BVPResult, _gauss_integral, _pole_taylor, edge_residual, pole_series, shape_rhs,
+from ..verify.bvp import (BVPResult, _gauss_integral, _pole_taylor, edge_residual, pole_series, shape_rhs,
                   with_pole)
-from .physics import Dimensionless, KBT_PN_NM, alpha_to_area
+from ..model.physics import Dimensionless, KBT_PN_NM, alpha_to_area
 
 __all__ = ["AreaResult", "EdgeMap", "solve_area_for_tip_curvature", "guess_from_result",
            "walk_tip_curvature", "narrow_bracket", "locate_fold", "FoldSolveError", "energies_kBT"]

@@ -29,9 +29,9 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import config as cfgmod
-from .physics import vesiculation_number
-from .scene import grid
+from ..model import config as cfgmod
+from ..model.physics import vesiculation_number
+from ..model.scene import grid
 
 # A fold counts as a snapthrough when H(0) rises across the jump by at least this
 # fraction of C0. Measured: real snapthroughs jump by 0.3-0.6 C0; the fold test's
@@ -151,7 +151,7 @@ def run_case(case: Case) -> dict:
     rec["wall_seconds"] = time.perf_counter() - t0
     rec["finished_at"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     rec["complete"] = True
-    from .outputs import atomic_write, _json_default
+    from ..io.rundir import atomic_write, _json_default
     atomic_write(d / "case.json", json.dumps(rec, indent=1, default=_json_default).encode(), durable=True)
     return rec
 
@@ -174,9 +174,9 @@ def base_record(case: Case) -> dict:
 
 
 def _solve_case(case: Case) -> dict:
-    from .continuation import Continuation
-    from .outputs import RunWriter
-    from .scene import Scene
+    from ..solvers.continuation import Continuation
+    from ..io.rundir import RunWriter
+    from ..model.scene import Scene
 
     scene = Scene(case.cfg)
     writer = RunWriter(case.dir, scene, scene.structure())
@@ -190,7 +190,7 @@ def _solve_case(case: Case) -> dict:
         writer.events.append(f"stopped: {cont.stopped_by}")
     writer.flush(final=True, status="finished")
     if case.plots:
-        from .plots import plot_run
+        from ..io.plots import plot_run
         plot_run(case.dir)
     converged = [s.solution.converged for s in cont.steps]
     out = summarize(writer.rows, converged, cont.folds, cont.stopped_by, case.c0)
@@ -379,7 +379,7 @@ def run_sweep(cfg: dict, out, workers: Optional[int] = None, backend: Optional[s
                                           skipped=skipped, workers=workers, backend=backend, status=status))
     made = []
     if plots and recs:
-        from .sweep_plots import plot_sweep
+        from ..sweeps.plots import plot_sweep
         made = plot_sweep(out, cfg, recs)
     return SweepResult(out, recs, computed, skipped, wall, status, made)
 
@@ -432,7 +432,7 @@ def table_row(rec: dict) -> dict:
 
 
 def write_table(out: Path, recs: list) -> None:
-    from .outputs import atomic_write
+    from ..io.rundir import atomic_write
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
     w.writeheader()
@@ -466,7 +466,7 @@ def _counts(recs):
 
 
 def write_provenance(out: Path, cfg: dict, recs: list, invocation: dict) -> None:
-    from .outputs import atomic_write, versions, _json_default
+    from ..io.rundir import atomic_write, versions, _json_default
     p = out / "sweep.json"
     history = []
     try:

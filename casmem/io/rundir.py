@@ -15,10 +15,10 @@ from typing import Optional
 
 import numpy as np
 
-from . import config as cfgmod
-from .nlp import Solution
-from .physics import ENERGY_CONVENTION, R0_NM
-from .scene import Scene
+from ..model import config as cfgmod
+from ..transcription.nlp import Solution
+from ..model.physics import ENERGY_CONVENTION, R0_NM
+from ..model.scene import Scene
 
 TMP_SUFFIX = ".tmp"          # atomic_write's temp files: ".<name>.<random>.tmp"
 CHECKPOINT_FORMAT = 2        # a step record: row, meta, loop state and the whole Solution
@@ -197,7 +197,7 @@ def config_differences(old: dict, new: dict, ignore=("output.dir",)) -> list:
 
 def versions() -> dict:
     import casadi
-    from . import __version__
+    from .. import __version__
     return {"casmem": __version__, "casadi": casadi.__version__, "ipopt": ipopt_version(),
             "numpy": np.__version__, "python": platform.python_version()}
 

@@ -26,8 +26,8 @@ from typing import Optional
 
 import numpy as np
 
-from .check_report import CheckError, out_paths, provenance, write_report
-from .meridian import (EXTERNAL_COLUMNS, EXTERNAL_THRESHOLDS, METHOD, external_check, format_external,
+from ..verify.report import CheckError, out_paths, provenance, write_report
+from ..verify.meridian import (EXTERNAL_COLUMNS, EXTERNAL_THRESHOLDS, METHOD, external_check, format_external,
                        read_meridian_csv)
 
 BVP_TOL = 1e-8
@@ -61,7 +61,7 @@ def _scene_at(base, value):
 
 def load_run(run_dir):
     """(run.json dict, base Scene, {step: checkpoint path}) of a run directory."""
-    from .scene import Scene
+    from ..model.scene import Scene
     d = Path(run_dir)
     path = d / "run.json"
     if not path.exists():
@@ -122,7 +122,7 @@ def select_steps(available: list, steps: Optional[list], every: Optional[int]) -
 def rebuild(base, path) -> Item:
     """A checkpoint's Solution: the stored one (step records), else re-solved from its warm
     start (the older warm-start files: converges in one IPOPT iteration, H(0) unchanged to 1e-14)."""
-    from . import outputs
+    from ..io import rundir as outputs
     step = int(Path(path).stem.split("_")[1])
     unreadable = f"unreadable checkpoint {Path(path).name}"
     try:
@@ -147,7 +147,7 @@ def rebuild(base, path) -> Item:
         return Item(step, None, base, None, f"{unreadable}: {exc}")
     if len(warm) < 4:
         return Item(step, value, scene, None, f"{Path(path).name} holds no solution (w, lam_g, lam_x, alpha_nodes)")
-    from .solver import problem_for
+    from ..solvers.scene_solver import problem_for
     if scene.get("load.type") is not None:
         return Item(step, value, scene, None, "loaded scenes are not rebuilt from old checkpoints")
     prob = problem_for(scene.structure(), scene.ipopt_options())
@@ -160,7 +160,7 @@ def rebuild(base, path) -> Item:
 
 def items_from_config(scene, steps=None, every=None) -> list:
     """Run the scene (its whole scan, in memory) and pick the steps to check."""
-    from .continuation import Continuation
+    from ..solvers.continuation import Continuation
     cont = Continuation(scene, progress=False).run()
     by_step = {k: st for k, st in enumerate(cont.steps)}
     pick = select_steps(list(by_step), steps, every)
@@ -175,8 +175,8 @@ def items_from_config(scene, steps=None, every=None) -> list:
 
 def solution_at(scene, at=None):
     """casmem's solution of `scene` (at scan value `at` if the scene scans): (Solution, message)."""
-    from .continuation import Continuation
-    from .scene import Scene
+    from ..solvers.continuation import Continuation
+    from ..model.scene import Scene
     import copy
     par = scene.get("scan.parameter")
     if par is None:
@@ -189,7 +189,7 @@ def solution_at(scene, at=None):
         frac = 0.0 if b == a else abs((at - a) / (b - a))
         cfg["scan"]["stop"] = float(at)
         cfg["scan"]["steps"] = 1 if at == a else max(2, int(math.ceil(frac * (n - 1))) + 1)
-    from . import config as cfgmod
+    from ..model import config as cfgmod
     cfg = cfgmod.resolve(cfg)        # --at is validated like any scan value (ConfigError)
     cont = Continuation(Scene(cfg), progress=False).run()
     last = cont.steps[-1] if cont.steps else None
@@ -217,7 +217,7 @@ def first_integral_terms(alpha, x, psi, h, lam, dim):
     + |k (h - c) sin psi (2 x h - sin psi)| + |p x^2 / 2| (what the moment term L cos psi
     balances; |F| / scale is 0 for an equilibrium, ~1 for a shape far from one).
     L = x^2 d[k (h - c)]/dalpha by finite differences."""
-    from .bvp import first_integral_residual
+    from ..verify.bvp import first_integral_residual
     F = first_integral_residual(alpha, x, np.zeros_like(x), psi, h, lam, dim)   # its default L
     c, k = dim.c(alpha), dim.k(alpha)
     sp = np.sin(psi)
@@ -240,7 +240,7 @@ def _bvp_hint(sol, R0) -> str:
 
 
 def _run_bvp(dim, guess, edge, tol, max_nodes):
-    from .bvp import solve_shape_bvp
+    from ..verify.bvp import solve_shape_bvp
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -377,8 +377,8 @@ def main_check(args) -> int:
 
 def _main(args) -> int:
     """Validate the arguments, then the NLP-versus-BVP check (or _main_external)."""
-    from .scene import scene_from_config
-    from . import config as cfgmod
+    from ..model.scene import scene_from_config
+    from ..model import config as cfgmod
     target = Path(args.target)
     steps = parse_steps(args.steps)
     if steps is not None and args.every is not None:
@@ -439,7 +439,7 @@ def _main(args) -> int:
 
 def _main_external(args, target: Path, run: bool, steps: Optional[list]) -> int:
     """`casmem check TARGET --external CSV`: the meridian against casmem's solution of TARGET."""
-    from .scene import scene_from_config
+    from ..model.scene import scene_from_config
     ext = Path(args.external)
     data = read_meridian_csv(ext)             # bad CSV: exit 2 before any solve
     if run:

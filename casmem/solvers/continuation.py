@@ -17,10 +17,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .nlp import Solution
-from .outputs import RunWriter, profile_arrays, solution_row
-from .scene import Scene, scan_values
-from .solver import SceneSolver
+from ..transcription.nlp import Solution
+from ..io.rundir import RunWriter, profile_arrays, solution_row
+from ..model.scene import Scene, scan_values
+from ..solvers.scene_solver import SceneSolver
 
 
 @dataclass

@@ -6,10 +6,10 @@ from typing import Optional
 
 import numpy as np
 
-from .mesh import material_nodes, adapted_nodes
-from .nlp import Problem, Solution, Structure
-from .physics import area_to_alpha
-from .scene import Scene
+from ..transcription.mesh import material_nodes, adapted_nodes
+from ..transcription.nlp import Problem, Solution, Structure
+from ..model.physics import area_to_alpha
+from ..model.scene import Scene
 
 _PROBLEMS: dict = {}
 NECK_CLOSED_NM = 0.5   # a narrower neck has closed: the model (a surface without self-contact) ends

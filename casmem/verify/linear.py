@@ -40,7 +40,7 @@ import numpy as np
 from scipy import special as sps
 from scipy import integrate
 
-from .physics import Dimensionless
+from ..model.physics import Dimensionless
 
 __all__ = ["LinearSolution", "linear_solution"]
 

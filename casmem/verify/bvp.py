@@ -81,7 +81,7 @@ from typing import Optional
 import numpy as np
 from scipy.integrate import solve_bvp
 
-from .physics import Dimensionless, coat_switch, coat_switch_derivative
+from ..model.physics import Dimensionless, coat_switch, coat_switch_derivative
 
 __all__ = ["BVPResult", "solve_shape_bvp", "first_integral_residual", "guess_from_linear",
            "shape_rhs", "pole_series"]
@@ -231,7 +231,7 @@ def guess_from_linear(dim: Dimensionless, lin=None, n: int = 600) -> dict:
     guess's h follows the BVP's tanh coat rather than the sharp step.
     """
     if lin is None:
-        from .linear import linear_solution
+        from ..verify.linear import linear_solution
         lin = linear_solution(dim)
     R, rc = lin.R, lin.rc
     s0 = math.sqrt(2.0 * dim.alpha0)

@@ -28,8 +28,8 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
-from .collocation import radau, lagrange_eval
-from .physics import coat_switch, band_switch, Dimensionless
+from ..transcription.collocation import radau, lagrange_eval
+from ..model.physics import coat_switch, band_switch, Dimensionless
 
 LOAD_TYPES = ("tip_pull", "coat_pull", "collar_pinch")
 AXIS_GUARD = 0.5      # R0 units: points beyond this arc length from the pole get x >= 0

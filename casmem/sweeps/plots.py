@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .physics import c0_at_ves
-from .plots import _col, _mpl, read_summary
+from ..model.physics import c0_at_ves
+from ..io.plots import _col, _mpl, read_summary
 
 STYLE = {  # the paper's colours (Fig. 5): blue closed, green snapthrough, red open
     "closed": dict(color="tab:blue", marker="o"),
