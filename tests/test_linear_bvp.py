@@ -15,7 +15,7 @@ import scipy.sparse.linalg as spl
 from casmem.model.physics import Dimensionless
 from casmem.verify.linear import linear_solution
 from casmem.verify.bvp import (solve_shape_bvp, guess_from_linear, first_integral_residual,
-                        pole_series, shape_rhs, _pole_taylor)
+                        pole_series, shape_rhs, pole_taylor)
 
 K_BARE = 320.0          # pN nm
 R0 = 20.0               # nm
@@ -96,7 +96,7 @@ def test_pole_series_solves_the_ode():
     fields whose series is complete (x, y, psi, L) and O(s^5) for h, lam, which see the
     omitted alpha^3 Taylor term of a coat reaching the pole (here deliberately broad)."""
     dim = scene(alpha0=0.3, gamma=3.0, c0=0.5, k_ratio=3.0, lam0=0.1, pressure=0.2)
-    tay = _pole_taylor(dim)
+    tay = pole_taylor(dim)
     h0, y0, l0 = 0.7, -2.0, 0.3
     res = []
     for s in (0.02, 0.01):

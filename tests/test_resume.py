@@ -25,7 +25,7 @@ import pytest
 import yaml
 
 from casmem.cli import main
-from casmem.transcription.nlp import Solution
+from casmem.transcription.solution import Solution
 from casmem.io.rundir import (TMP_SUFFIX, read_checkpoint, remove_temp_files, solution_arrays,
                              solution_from_arrays)
 

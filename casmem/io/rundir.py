@@ -16,8 +16,9 @@ from typing import Optional
 import numpy as np
 
 from ..model import config as cfgmod
-from ..transcription.nlp import Solution
-from ..model.physics import ENERGY_CONVENTION, R0_NM
+from ..transcription.solution import Solution
+from ..model.energy import ENERGY_CONVENTION
+from ..model.physics import R0_NM
 from ..model.scene import Scene
 
 TMP_SUFFIX = ".tmp"          # atomic_write's temp files: ".<name>.<random>.tmp"
@@ -198,30 +199,9 @@ def config_differences(old: dict, new: dict, ignore=("output.dir",)) -> list:
 def versions() -> dict:
     import casadi
     from .. import __version__
-    return {"casmem": __version__, "casadi": casadi.__version__, "ipopt": ipopt_version(),
+    from ..solvers import ipopt
+    return {"casmem": __version__, "casadi": casadi.__version__, "ipopt": ipopt.version(),
             "numpy": np.__version__, "python": platform.python_version()}
-
-
-_IPOPT_VERSION = None
-
-
-def ipopt_version() -> str:
-    """IPOPT's own banner, read once from a tiny solve's output file."""
-    global _IPOPT_VERSION
-    if _IPOPT_VERSION is None:
-        import casadi as ca
-        with tempfile.TemporaryDirectory() as d:
-            out = os.path.join(d, "ipopt.out")
-            x = ca.MX.sym("x")
-            s = ca.nlpsol("v", "ipopt", {"x": x, "f": x ** 2},
-                          {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-                           "ipopt.output_file": out, "ipopt.file_print_level": 5})   # the version line needs >= 5
-            s(x0=1.0)
-            text = open(out).read() if os.path.exists(out) else ""
-        import re
-        m = re.search(r"Ipopt version ([0-9.]+)(, running with linear solver (\S+ [0-9.]+))?", text)
-        _IPOPT_VERSION = (m.group(1) + (f" ({m.group(3).rstrip('.')})" if m.group(3) else "")) if m else "unknown"
-    return _IPOPT_VERSION
 
 
 class RunWriter:

@@ -14,6 +14,8 @@ from typing import Any, Optional
 
 import yaml
 
+from .loads import LOAD_TYPES
+
 
 class ConfigError(ValueError):
     """An invalid config: the message names the key, the value and what is allowed."""
@@ -55,7 +57,7 @@ SCHEMA: dict[str, Key] = {
     "coat.spontaneous_curvature": Key(float, 0.02, -0.5, 0.5, doc="C0 (1/nm)"),
     "coat.bending_rigidity": Key(float, None, 0.0, 1e5, open_lo=True, nullable=True, doc="k of the coat (pN nm); null: same as the membrane"),
     "coat.edge_sharpness": Key(float, 20.0, 0.1, 1000.0, doc="gamma of the tanh switch (per unit alpha = a / (2 pi R0^2))"),
-    "load.type": Key(str, None, choices=("tip_pull", "coat_pull", "collar_pinch"), nullable=True, doc="null: no load"),
+    "load.type": Key(str, None, choices=LOAD_TYPES, nullable=True, doc="null: no load (casmem.model.loads)"),
     "load.control": Key(str, "displacement", choices=("displacement", "tip_depth", "tip_curvature"), doc="what load.value prescribes"),
     "load.value": Key(float, 0.0, doc="nm for displacement/tip_depth, 1/nm for tip_curvature"),
     "load.band_start": Key(float, None, 0.0, None, nullable=True, doc="collar band start (nm^2 material area); null: the coat edge"),

@@ -13,7 +13,6 @@ import numpy as np
 
 R0_NM = 20.0            # length scale (nm)
 KBT_PN_NM = 4.114       # default thermal energy (pN nm)
-ENERGY_CONVENTION = "W = k (H - C)^2, k = twice the usual kappa (paper's convention)"
 
 
 def _tanh(v):

@@ -17,7 +17,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..transcription.nlp import Solution
+from ..transcription.solution import Solution
 from ..io.rundir import RunWriter, profile_arrays, solution_row
 from ..model.scene import Scene, scan_values
 from ..solvers.scene_solver import SceneSolver

@@ -6,12 +6,16 @@ from typing import Optional
 
 import numpy as np
 
-from ..transcription.mesh import material_nodes, adapted_nodes
-from ..transcription.nlp import Problem, Solution, Structure
+from .ipopt import Ipopt
 from ..model.physics import area_to_alpha
 from ..model.scene import Scene
+from ..transcription import warmstart
+from ..transcription.mesh import material_nodes, adapted_nodes
+from ..transcription.nlp import Problem, Structure
+from ..transcription.solution import Solution
 
-_PROBLEMS: dict = {}
+_PROBLEMS: dict = {}      # Structure -> Problem
+_SOLVERS: dict = {}       # (Structure, IPOPT options) -> Ipopt
 NECK_CLOSED_NM = 0.5   # a narrower neck has closed: the model (a surface without self-contact) ends
 
 
@@ -45,12 +49,19 @@ def checked(scene: Scene, sol: Solution, warm: Optional[Solution] = None) -> Sol
     return sol
 
 
-def problem_for(structure: Structure, ipopt_options: dict) -> Problem:
-    """One NLP per structure (and solver options), cached for the process."""
+def problem_for(structure: Structure) -> Problem:
+    """One NLP per structure, cached for the process."""
+    if structure not in _PROBLEMS:
+        _PROBLEMS[structure] = Problem(structure)
+    return _PROBLEMS[structure]
+
+
+def ipopt_for(structure: Structure, ipopt_options: dict) -> Ipopt:
+    """One IPOPT solver per structure and options, cached for the process."""
     key = (structure, tuple(sorted(ipopt_options.items())))
-    if key not in _PROBLEMS:
-        _PROBLEMS[key] = Problem(structure, ipopt_options)
-    return _PROBLEMS[key]
+    if key not in _SOLVERS:
+        _SOLVERS[key] = Ipopt(problem_for(structure), ipopt_options)
+    return _SOLVERS[key]
 
 
 class SceneSolver:
@@ -61,7 +72,8 @@ class SceneSolver:
         opts = scene.ipopt_options()
         if max_iter is not None:
             opts["max_iter"] = max_iter
-        self.problem = problem_for(self.structure, opts)
+        self.ipopt = ipopt_for(self.structure, opts)
+        self.problem = self.ipopt.problem
 
     def parameters(self, scene: Scene, load_target: Optional[float] = None,
                    warm: Optional[Solution] = None, nodes: Optional[np.ndarray] = None):
@@ -71,7 +83,7 @@ class SceneSolver:
         spec = scene.mesh_spec()
         if nodes is None and warm is not None and spec.adapt:
             try:
-                nodes = adapted_nodes(self.problem.s_of_alpha(warm), dim.alpha_max, dim.alpha0, dim.gamma, spec)
+                nodes = adapted_nodes(warmstart.s_of_alpha(warm), dim.alpha_max, dim.alpha0, dim.gamma, spec)
             except ValueError:   # a degenerate previous shape: the flat-patch mesh still works
                 nodes = None
         if nodes is None:
@@ -116,7 +128,7 @@ class SceneSolver:
         g0 = self.problem.load_displacement(free.w, p)
         # re-solve in the loaded NLP at the free displacement: zero force, same shape
         p[self.problem.param_slices["load_target"]] = g0
-        return self.problem.solve(p, free.w, lam_g, free.lam_x)
+        return self.ipopt.solve(p, free.w, lam_g, free.lam_x)
 
     def hit_target(self, scene: Scene, warm: Solution, control: str, target_si: float,
                    tol: float = 1e-9, max_iter: int = 40) -> Solution:
@@ -162,8 +174,8 @@ class SceneSolver:
         if warm is not None and warm.converged:
             p, nodes = self.parameters(scene, load_target, warm)
             if scene.mesh_spec().adapt:
-                return self.problem.solve(p, *self.problem.transfer(warm, nodes))
-            return self.problem.solve(p, warm.w, warm.lam_g, warm.lam_x)
+                return self.ipopt.solve(p, *warmstart.transfer(self.problem, warm, nodes))
+            return self.ipopt.solve(p, warm.w, warm.lam_g, warm.lam_x)
         p, nodes = self.parameters(scene, load_target)
         return self.first_solve(scene, p, nodes)
 
@@ -176,11 +188,11 @@ class SceneSolver:
         pressure on a big patch (stress campaign: p = -8.8e-5 pN/nm^2 on 880 nm, a 620 nm
         deep balloon) is out of reach of a direct solve at any max_iter, but not of the ramp.
         """
-        flat = self.problem.flat_guess(nodes)
-        sol = self.problem.solve(p, flat)
+        flat = warmstart.flat_guess(self.problem, nodes)
+        sol = self.ipopt.solve(p, flat)
         if sol.converged:
             return sol
-        cold = self.problem.solve(p, flat, cold=True)       # the cold-start barrier
+        cold = self.ipopt.solve(p, flat, cold=True)       # the cold-start barrier
         if cold.converged:
             return replace(cold, seconds=sol.seconds + cold.seconds,
                            iterations=max(sol.iterations, 0) + cold.iterations)
@@ -195,7 +207,7 @@ class SceneSolver:
         todo, fails = [0.01, 0.03, 0.1, 0.3, 1.0], 0
         while todo:
             f = todo[0]
-            s = self.problem.solve(params(f), flat if warm is None else warm.w,
+            s = self.ipopt.solve(params(f), flat if warm is None else warm.w,
                                    None if warm is None else warm.lam_g,
                                    None if warm is None else warm.lam_x, cold=warm is None)
             total_secs += s.seconds

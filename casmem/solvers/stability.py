@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from ..transcription.nlp import Solution
+from ..transcription.kkt import kkt_matrix
+from ..transcription.solution import Solution
 from ..model.scene import Scene
 from ..solvers.scene_solver import SceneSolver
 
@@ -62,4 +63,4 @@ def free_inertia(scene: Scene, sol: Solution) -> Inertia:
     solver = SceneSolver(scene)
     prob = solver.problem
     p, _ = solver.parameters(scene, nodes=sol.alpha_nodes)
-    return kkt_inertia(*prob.kkt_matrix(sol.w, sol.lam_g[:prob.n_constraints], p))
+    return kkt_inertia(*kkt_matrix(prob, sol.w, sol.lam_g[:prob.n_constraints], p))

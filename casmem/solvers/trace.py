@@ -34,7 +34,8 @@ from typing import Optional
 import numpy as np
 
 from ..solvers.continuation import Interrupts
-from ..transcription.nlp import Solution
+from ..transcription.kkt import kkt_matrix
+from ..transcription.solution import Solution
 from ..io.rundir import profile_arrays, solution_row
 from ..model.scene import Scene
 from ..solvers.scene_solver import SceneSolver
@@ -64,7 +65,7 @@ class Control:
         import scipy.sparse.linalg as spl
         prob = self.solver.problem
         p, _ = self.solver.parameters(scene, zc, nodes=sol.alpha_nodes)
-        K, n = prob.kkt_matrix(sol.w, sol.lam_g, p)
+        K, n = kkt_matrix(prob, sol.w, sol.lam_g, p)
         den = prob.load_denominator(sol.w, p)
         row = n + prob.constraint_slices["load"].start
         rhs = np.zeros(K.shape[0])

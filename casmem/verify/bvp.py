@@ -81,6 +81,7 @@ from typing import Optional
 import numpy as np
 from scipy.integrate import solve_bvp
 
+from ..model import energy
 from ..model.physics import Dimensionless, coat_switch, coat_switch_derivative
 
 __all__ = ["BVPResult", "solve_shape_bvp", "first_integral_residual", "guess_from_linear",
@@ -94,7 +95,7 @@ def _switch_d2(alpha, alpha0, gamma):
     return gamma * gamma * t * (1.0 - t * t)
 
 
-def _pole_taylor(dim: Dimensionless):
+def pole_taylor(dim: Dimensionless):
     """(ca, cb, cc, ka, kb, kc): c(alpha) ~ ca + cb alpha + cc alpha^2, same for k, at alpha = 0."""
     S0 = float(coat_switch(0.0, dim.alpha0, dim.gamma))
     S1 = float(coat_switch_derivative(0.0, dim.alpha0, dim.gamma))
@@ -249,7 +250,7 @@ def guess_from_linear(dim: Dimensionless, lin=None, n: int = 600) -> dict:
                 lam=np.full_like(r, dim.lam0))
 
 
-def _gauss_integral(sol, s_nodes, f, npts=5):
+def gauss_integral(sol, s_nodes, f, npts=5):
     """int f(s, Y(s)) ds over the mesh, npts-point Gauss-Legendre per interval."""
     g, w = np.polynomial.legendre.leggauss(npts)
     a, b = s_nodes[:-1], s_nodes[1:]
@@ -259,31 +260,29 @@ def _gauss_integral(sol, s_nodes, f, npts=5):
     return float(np.sum(half * (vals @ w)))
 
 
-def energies_from_solution(sol, s_nodes, dim: Dimensionless, s_eps, h0, x_edge):
-    """Dimensionless energies E / (2 pi k_bare) from the solve_bvp interpolant (dalpha = s ds)."""
+def energies_from_solution(integral, dim: Dimensionless, s_eps, h0, x_edge):
+    """Dimensionless energies E / (2 pi k_bare) (casmem.model.energy) of a solution in
+    s = sqrt(2 alpha) (dalpha = s ds); `integral(f)` is int f(s, Y(s)) ds over [s_eps, s_max].
+    The pole disk [0, s_eps] is added from the series' leading order."""
     a0 = 0.5 * s_eps ** 2
     c0p, k0p = float(dim.c(0.0)), float(dim.k(0.0))
 
     def helf(s, Y):
         a = 0.5 * s * s
-        return dim.k(a) * (Y[3] - dim.c(a)) ** 2 * s
+        return energy.helfrich_density(dim.k(a), Y[3], dim.c(a)) * s
 
     def h2(s, Y):
-        return dim.k(0.5 * s * s) * Y[3] ** 2 * s
+        return energy.bending_h2_density(dim.k(0.5 * s * s), Y[3]) * s
 
-    helfrich = _gauss_integral(sol, s_nodes, helf) + k0p * (h0 - c0p) ** 2 * a0
-    bending = _gauss_integral(sol, s_nodes, h2) + k0p * h0 ** 2 * a0
-    tension = dim.lam0 * (dim.alpha_max - 0.5 * x_edge ** 2)
+    helfrich = integral(helf) + energy.helfrich_density(k0p, h0, c0p) * a0
+    bending = integral(h2) + energy.bending_h2_density(k0p, h0) * a0
+    tension = energy.tension_work(dim.lam0, dim.alpha_max, x_edge)
+    pressure = 0.0
     if dim.pressure != 0.0:
-        # p V / (2 pi k0) = (p/2) int x^2 dy = (p/2) int x sin psi dalpha = (p/2) int x sin psi s ds
-        pressure = 0.5 * dim.pressure * _gauss_integral(
-            sol, s_nodes, lambda s, Y: Y[0] * np.sin(Y[2]) * s)
         # the pole piece is O(s_eps^4): x sin psi ~ h0 s^2
-        pressure += 0.5 * dim.pressure * h0 * s_eps ** 4 / 4.0
-    else:
-        pressure = 0.0
-    return dict(helfrich=helfrich, bending_H2=bending, tension=tension, pressure=pressure,
-                total=helfrich + tension + pressure)
+        pressure = dim.pressure * (integral(lambda s, Y: energy.volume_density(Y[0], np.sin(Y[2])) * s)
+                                   + energy.volume_density(h0, 1.0) * s_eps ** 4 / 4.0)
+    return energy.totals(helfrich, bending, tension, pressure)
 
 
 def _initial_mesh(dim, s_g, s_eps, s_max, extra_nodes):
@@ -330,7 +329,7 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
     # parameters: the pole values; start from the guess's first point
     P0 = np.array([hg[0], yg[0], lg[0]])
     # a consistent start near the pole: the series
-    taylor = _pole_taylor(dim)
+    taylor = pole_taylor(dim)
     near = mesh < min(0.05, 0.5 * math.sqrt(2.0 * dim.alpha0))
     if np.any(near):
         Y0[:, near] = pole_series(mesh[near], P0[0], P0[1], P0[2], dim.pressure, *taylor,
@@ -349,7 +348,7 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
     Yn = res.y
     h0, y0, l0 = (float(v) for v in res.p)
     x_edge = float(Yn[0, -1])
-    en = energies_from_solution(res.sol, s_n, dim, s_eps, h0, x_edge)
+    en = energies_from_solution(lambda f: gauss_integral(res.sol, s_n, f), dim, s_eps, h0, x_edge)
     return BVPResult(status=int(res.status), message=str(res.message),
                      **with_pole(s_n, Yn, h0, y0, l0, dim), tip_curvature=h0, tip_height=y0,
                      tip_tension=l0, edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),

@@ -53,8 +53,9 @@ import numpy as np
 from scipy.integrate import solve_bvp
 from scipy.optimize import minimize_scalar
 
-from ..verify.bvp import (BVPResult, _gauss_integral, _pole_taylor, edge_residual, pole_series, shape_rhs,
-                  with_pole)
+from .bvp import (BVPResult, energies_from_solution, gauss_integral, pole_taylor, edge_residual,
+                  pole_series, shape_rhs, with_pole)
+from ..model import energy
 from ..model.physics import Dimensionless, KBT_PN_NM, alpha_to_area
 
 __all__ = ["AreaResult", "EdgeMap", "solve_area_for_tip_curvature", "guess_from_result",
@@ -113,8 +114,7 @@ def guess_from_result(r, alpha=None) -> dict:
 
 def energies_kBT(energies: dict, dim: Dimensionless, kbt: float = KBT_PN_NM) -> dict:
     """Dimensionless energies (units 2 pi k_bare) in kBT."""
-    f = dim.energy_unit_pN_nm / kbt
-    return {k: float(v) * f for k, v in energies.items()}
+    return {k: float(energy.to_kBT(v, dim, kbt)) for k, v in energies.items()}
 
 
 # ----------------------------------------------------------------------------- the solve
@@ -186,32 +186,14 @@ class SolutionInS:
 
 
 def _energies_sigma(sol, sig_nodes, emap, dim, s_a, h0, x_edge):
-    """casmem.bvp.energies_from_solution, integrated in sigma (ds = s'(sigma) dsigma) by its
-    quadrature (casmem.bvp._gauss_integral, 5-point Gauss-Legendre per interval)."""
+    """casmem.bvp.energies_from_solution, integrated in sigma (ds = s'(sigma) dsigma) by
+    casmem.bvp's quadrature (5-point Gauss-Legendre per interval)."""
     def integral(f):
         """int f(s, Y) ds = int f(s(sigma), Y) s'(sigma) dsigma."""
         def in_sigma(sig, Y):
             return f(emap.s(sig, dim.alpha0), Y) * emap.ds(sig, dim.alpha0)
-        return _gauss_integral(sol, sig_nodes, in_sigma)
-
-    def helf(s, Y):
-        al = 0.5 * s * s
-        return dim.k(al) * (Y[3] - dim.c(al)) ** 2 * s
-
-    def h2(s, Y):
-        return dim.k(0.5 * s * s) * Y[3] ** 2 * s
-
-    a0 = 0.5 * s_a ** 2
-    c0p, k0p = float(dim.c(0.0)), float(dim.k(0.0))
-    helfrich = integral(helf) + k0p * (h0 - c0p) ** 2 * a0
-    bending = integral(h2) + k0p * h0 ** 2 * a0
-    tension = dim.lam0 * (dim.alpha_max - 0.5 * x_edge ** 2)
-    pressure = 0.0
-    if dim.pressure != 0.0:
-        pressure = 0.5 * dim.pressure * (integral(lambda s, Y: Y[0] * np.sin(Y[2]) * s)
-                                         + h0 * s_a ** 4 / 4.0)
-    return dict(helfrich=helfrich, bending_H2=bending, tension=tension, pressure=pressure,
-                total=helfrich + tension + pressure)
+        return gauss_integral(sol, sig_nodes, in_sigma)
+    return energies_from_solution(integral, dim, s_a, h0, x_edge)
 
 
 def _merged_mesh(dim, s_guess, s_eps, s_max, band_nodes=97, uniform_nodes=200, min_gap=1e-5):
@@ -306,7 +288,7 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     near = mesh < min(0.05, 0.5 * math.sqrt(2.0 * a_start))
     if np.any(near):
         Y0[:, near] = pole_series(emap.s(mesh[near], a_start), h0, P0[0], P0[1], dim.pressure,
-                                  *_pole_taylor(dim_s), order=series_order)
+                                  *pole_taylor(dim_s), order=series_order)
 
     def fun(sig, Y, P):
         a0 = P[2]
@@ -315,7 +297,7 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     def bc(Ya, Yb, P):
         d = replace(dim, alpha0=float(P[2]))
         s_a = float(emap.s(s_eps, P[2]))
-        ser = pole_series(s_a, h0, P[0], P[1], d.pressure, *_pole_taylor(d), order=series_order)
+        ser = pole_series(s_a, h0, P[0], P[1], d.pressure, *pole_taylor(d), order=series_order)
         return np.concatenate([Ya - ser, edge_residual(Yb, d, edge)])
 
     res = solve_bvp(fun, bc, mesh, Y0, p=P0, tol=tol, max_nodes=max_nodes, verbose=verbose,

@@ -147,12 +147,12 @@ def rebuild(base, path) -> Item:
         return Item(step, None, base, None, f"{unreadable}: {exc}")
     if len(warm) < 4:
         return Item(step, value, scene, None, f"{Path(path).name} holds no solution (w, lam_g, lam_x, alpha_nodes)")
-    from ..solvers.scene_solver import problem_for
+    from ..solvers.scene_solver import ipopt_for
     if scene.get("load.type") is not None:
         return Item(step, value, scene, None, "loaded scenes are not rebuilt from old checkpoints")
-    prob = problem_for(scene.structure(), scene.ipopt_options())
-    p = prob.parameters(scene.dimensionless(), warm["alpha_nodes"])
-    sol = prob.solve(p, warm["w"], warm["lam_g"], warm["lam_x"])
+    ipopt = ipopt_for(scene.structure(), scene.ipopt_options())
+    p = ipopt.problem.parameters(scene.dimensionless(), warm["alpha_nodes"])
+    sol = ipopt.solve(p, warm["w"], warm["lam_g"], warm["lam_x"])
     if not sol.converged:
         return Item(step, value, scene, None, f"re-solving the checkpoint failed: {sol.message}")
     return Item(step, value, scene, sol)

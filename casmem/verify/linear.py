@@ -40,6 +40,7 @@ import numpy as np
 from scipy import special as sps
 from scipy import integrate
 
+from ..model import energy
 from ..model.physics import Dimensionless
 
 __all__ = ["LinearSolution", "linear_solution"]
@@ -181,13 +182,13 @@ def linear_solution(dim: Dimensionless, n_grid: int = 2001) -> LinearSolution:
     zr = (integrate.quad(lambda r: float(proto.z(r)) * r, 0.0, rc, **opts)[0]
           + integrate.quad(lambda r: float(proto.z(r)) * r, rc, R, **opts)[0])
     pressure_energy = -pr * zr          # p V / (2 pi k0), V = pi int r^2 dz = -2 pi int z r dr
-    energy = (k_in * c0 * (0.5 * c0 * rc ** 2 - 0.5 * rc * float(proto.dz(rc)))
-              - 0.5 * pr * zr)
+    e_min = (k_in * c0 * (0.5 * c0 * rc ** 2 - 0.5 * rc * float(proto.dz(rc)))
+             - 0.5 * pr * zr)
 
     def helf(r):
-        return float(proto.k(r) * (proto.H(r) - proto.C(r)) ** 2 * r)
+        return float(energy.helfrich_density(proto.k(r), proto.H(r), proto.C(r)) * r)
 
-    def tens(r):
+    def tens(r):       # the small-slope form of lambda0 (A - pi R_edge^2)
         return float(0.5 * lam0 * proto.dz(r) ** 2 * r)
 
     helfrich = (integrate.quad(helf, 0.0, rc, **opts)[0] + integrate.quad(helf, rc, R, **opts)[0])
@@ -197,5 +198,5 @@ def linear_solution(dim: Dimensionless, n_grid: int = 2001) -> LinearSolution:
     g1 = np.linspace(0.0, rc, n_grid // 3)
     g2 = rc + (R - rc) * np.linspace(0.0, 1.0, n_grid - n_grid // 3 + 1)[1:] ** 2
     r = np.concatenate([g1, g2])
-    return LinearSolution(c0, k_in, k_out, lam0, rc, R, qi, q, pr, a, b, d, h0, y0, energy,
+    return LinearSolution(c0, k_in, k_out, lam0, rc, R, qi, q, pr, a, b, d, h0, y0, e_min,
                           helfrich, tension, pressure_energy, r, proto.z(r), proto.dz(r), proto.H(r))

@@ -19,7 +19,8 @@ from typing import Optional
 
 import numpy as np
 
-from ..verify.report import CheckError
+from .report import CheckError
+from ..model import energy
 
 SMOOTH_NM = 1e-6   # below this estimated noise the data count as smooth (see Meridian)
 FIT_NM = 1e-4      # a least-squares fit of smooth data must pass this close to every point
@@ -254,7 +255,7 @@ def meridian_report(m: Meridian, scene) -> dict:
     """
     from scipy.interpolate import make_interp_spline
     dim = scene.dimensionless()
-    R0, kb = dim.R0, scene.k_bare
+    R0 = dim.R0
     unit = 2.0 * math.pi * R0 ** 2            # area per unit alpha (nm^2)
 
     def area_antiderivative(tt):
@@ -278,24 +279,22 @@ def meridian_report(m: Meridian, scene) -> dict:
     g = m.geometry(tq)
     H = _mean_curvature(g)
     aq = A(tq) / unit
-    C, k = dim.c(aq) / R0, dim.k(aq) * kb
-    dA = 2.0 * math.pi * g["r"] * g["v"] * wt
+    dalpha = g["r"] * g["v"] * wt / R0 ** 2          # dA / (2 pi R0^2)
     area = float(A(m.T))
     edge = m.geometry(np.array([m.T]))
     r_edge = float(edge["r"][0])
-    helf = float(np.sum(k * (H - C) ** 2 * dA))
-    bend = float(np.sum(k * H ** 2 * dA))
-    tension = scene.get("membrane.tension") * (area - math.pi * r_edge ** 2)
-    volume = float(np.sum(math.pi * g["r"] ** 2 * np.sin(g["psi"]) * g["v"] * wt))
-    pressure = scene.get("membrane.pressure") * volume
-    kbt = scene.kbt
+    c, kk = dim.c(aq), dim.k(aq)
+    e = energy.totals(
+        float(np.sum(energy.helfrich_density(kk, H * R0, c) * dalpha)),
+        float(np.sum(energy.bending_h2_density(kk, H * R0) * dalpha)),
+        energy.tension_work(dim.lam0, area / unit, r_edge / R0),
+        dim.pressure * float(np.sum(energy.volume_density(g["r"] / R0, np.sin(g["psi"])) * dalpha)))
+    e = {k: float(energy.to_kBT(v, dim, scene.kbt)) for k, v in e.items()}
     out = dict(
         area_nm2=area, edge_radius_nm=r_edge, edge_height_nm=float(edge["z"][0]),
         edge_angle_rad=float(edge["psi"][0]),
         H0_per_nm=float(m.geometry(np.array([0.0]))["kappa"][0]), z0_nm=float(m.z(0.0)),
-        energy_helfrich_kBT=helf / kbt, energy_tension_kBT=tension / kbt,
-        energy_pressure_kBT=pressure / kbt, energy_total_kBT=(helf + tension + pressure) / kbt,
-        energy_bending_H2_kBT=bend / kbt)
+        **{f"energy_{k}_kBT": v for k, v in e.items()})
     # --- force balance (dimensionless: lengths R0, rigidities k_bare, tension k_bare / R0^2)
     ad = A(tt) / unit            # gd: the geometry at tt, from area_antiderivative
     hd = _mean_curvature(gd) * R0

@@ -51,7 +51,7 @@ def write_report(rows: list, columns: list, meta: dict, csv_path: Path, json_pat
 
 def provenance(**extra) -> dict:
     from ..io.rundir import versions
-    from ..model.physics import ENERGY_CONVENTION
+    from ..model.energy import ENERGY_CONVENTION
     return dict(casmem_check=1, versions=versions(), energy_convention=ENERGY_CONVENTION,
                 created=time.strftime("%Y-%m-%dT%H:%M:%S%z"), **extra)
 

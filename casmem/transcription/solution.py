@@ -1,0 +1,80 @@
+"""One discrete equilibrium as the transcription reads it back (dimensionless units)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from .collocation import radau, lagrange_eval
+
+OK_STATUSES = ("ok", "acceptable")
+
+
+@dataclass(frozen=True)
+class Solution:
+    """One equilibrium, in dimensionless units (lengths R0, energies 2 pi k0).
+
+    The result contract (casmem.result): `success`, `status` (ok | acceptable | failed) and a
+    `message` that says what to try when it failed.
+    """
+    status: str                 # ok | acceptable | failed
+    message: str
+    ipopt_status: str           # the backend's own return status
+    iterations: int
+    seconds: float
+    # meridian at the pole and every collocation point (interval ends included)
+    s: np.ndarray
+    alpha: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    psi: np.ndarray
+    h: np.ndarray               # mean curvature h = H R0 (at the pole: psi'(0))
+    c: np.ndarray               # spontaneous curvature at the same points
+    k: np.ndarray               # rigidity k/k0 at the same points
+    alpha_nodes: np.ndarray     # material nodes (N+1)
+    tension: np.ndarray         # lambda~ at alpha_nodes[1:]: area multipliers (+ load density, see Load.potential_density)
+    energies: dict              # helfrich, bending_H2, tension, pressure, total, volume (dimensionless)
+    tip_curvature: float
+    tip_height: float
+    edge_radius: float
+    load_multiplier: Optional[float]
+    load_displacement: Optional[float]
+    kkt_residual: float
+    degree: int
+    # raw NLP data for warm starts
+    w: np.ndarray = field(repr=False)
+    lam_g: np.ndarray = field(repr=False)
+    lam_x: np.ndarray = field(repr=False)
+
+    @property
+    def success(self) -> bool:
+        return self.status in OK_STATUSES
+
+    @property
+    def converged(self) -> bool:     # the name the drivers use
+        return self.success
+
+    def neck_radius(self) -> Optional[float]:
+        """Radius where the meridian, having turned back (psi > pi/2), turns out again.
+
+        The minimum of x after psi first exceeds pi/2, refined on the collocation
+        polynomials; None when psi never exceeds pi/2 (an open U-shaped bud).
+        """
+        back = np.nonzero(self.psi > np.pi / 2)[0]
+        if back.size == 0:
+            return None
+        d = self.degree
+        xs = self.x
+        i_min = back[0] + int(np.argmin(xs[back[0]:]))
+        tau = radau(d)[0]
+        best = xs[i_min]
+        # intervals touching point i_min (point index 1 + i*d + j, j = 0..d-1)
+        n_int = (xs.size - 1) // d
+        for i in {(i_min - 1) // d, i_min // d}:
+            if not 0 <= i < n_int:
+                continue
+            vals = xs[i * d: i * d + d + 1]  # start point, then d collocation points
+            t = np.linspace(0.0, 1.0, 101)
+            best = min(best, float(lagrange_eval(tau, vals[None, :], t).min()))
+        return float(best)
