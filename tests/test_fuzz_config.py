@@ -311,7 +311,7 @@ def test_any_input_is_accepted_or_a_config_error_naming_a_key(raw):
         names = flat_keys | set(SCHEMA) | set(SECTIONS) | set(SUBSECTIONS) | {"config"}
         assert any(msg.startswith(f"{k}: ") for k in names), msg
         return
-    assert set(cfgmod._flatten(cfg)) == set(SCHEMA)
+    assert set(cfgmod.flatten(cfg)) == set(SCHEMA)
 
 
 # ---------------------------------------------------------------------------- files and CLI
@@ -508,7 +508,7 @@ def test_a_few_valid_configs_run_to_a_status(raw):
     import json
     import tempfile
     from pathlib import Path
-    flat = cfgmod._flatten(cfgmod.resolve(raw))
+    flat = cfgmod.flatten(cfgmod.resolve(raw))
     flat.update({"mesh.intervals": min(flat["mesh.intervals"], 16), "solver.max_iter": min(flat["solver.max_iter"], 8),
                  "scan.steps": min(flat["scan.steps"], 2), "solver.max_halvings": min(flat["solver.max_halvings"], 1)})
     if flat["scan.steps"] > 1 and flat["scan.start"] == flat["scan.stop"]:

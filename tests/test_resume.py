@@ -26,7 +26,8 @@ import yaml
 
 from casmem.cli import main
 from casmem.transcription.solution import Solution
-from casmem.io.rundir import (TMP_SUFFIX, read_checkpoint, remove_temp_files, solution_arrays,
+from casmem.io.atomic import TMP_SUFFIX, remove_temp_files
+from casmem.io.records import (read_checkpoint, solution_arrays,
                              solution_from_arrays)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -285,7 +286,7 @@ def test_kill_at_a_random_moment_then_resume(reference, tmp_path, sig):
 WRITER = """
 import sys
 from pathlib import Path
-from casmem.io.rundir import atomic_write
+from casmem.io.atomic import atomic_write
 p, i = Path(sys.argv[1]), 0
 while True:
     atomic_write(p, bytes([65 + i % 2]) * 3_000_000)

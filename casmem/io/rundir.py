@@ -1,207 +1,29 @@
-"""Solution -> physical rows, and the run directory (written as results come, atomically)."""
+"""The run directory: summary.csv, profiles.npz, run.json and the step records, written as
+results come, atomically."""
 from __future__ import annotations
 
-import csv
 import io
 import json
-import os
-import platform
-import tempfile
 import time
 import uuid
-from dataclasses import fields
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
 from ..model import config as cfgmod
-from ..transcription.solution import Solution
 from ..model.energy import ENERGY_CONVENTION
 from ..model.physics import R0_NM
 from ..model.scene import Scene
-
-TMP_SUFFIX = ".tmp"          # atomic_write's temp files: ".<name>.<random>.tmp"
-CHECKPOINT_FORMAT = 2        # a step record: row, meta, loop state and the whole Solution
-_UMASK = os.umask(0)
-os.umask(_UMASK)
+from ..transcription.solution import Solution
+from .atomic import atomic_write, remove_temp_files
+from .provenance import SIGN_CONVENTIONS, UNITS, json_default, versions
+from .records import CHECKPOINT_FORMAT, config_differences, load_records, solution_arrays
+from .rows import csv_line
 
 
 class ResumeError(cfgmod.ConfigError):
     """A run directory that --resume cannot continue (the CLI exits with 2)."""
-
-SUMMARY_COLUMNS = [
-    "step", "scan_value", "coat_area_nm2", "spontaneous_curvature_per_nm", "tension_pN_per_nm",
-    "tip_curvature_per_nm", "tip_height_nm", "neck_radius_nm", "edge_radius_nm",
-    "energy_total_kBT", "energy_helfrich_kBT", "energy_bending_H2_kBT", "energy_tension_kBT",
-    "energy_pressure_kBT", "force_pN", "branch", "status", "iterations", "solve_seconds",
-    # beyond the contract
-    "pressure_pN_per_nm2", "coat_bending_rigidity_pN_nm", "patch_radius_nm",
-    "load_displacement_nm", "load_target", "volume_nm3", "kkt_residual", "flag", "message",
-]
-
-UNITS = {
-    "length": "nm", "area": "nm^2", "curvature": "1/nm", "tension": "pN/nm",
-    "pressure": "pN/nm^2", "force": "pN", "energy": "kBT (summary), see kBT_pN_nm",
-    "rigidity": "pN nm", "time": "s (wall clock)",
-}
-
-
-def solution_row(scene: Scene, sol: Solution, step: int, scan_value, flag: str = "") -> dict:
-    """One summary row in physical units."""
-    dim = scene.dimensionless()
-    R0 = dim.R0
-    e_kbt = dim.energy_unit_pN_nm / scene.kbt
-    ok = sol.converged
-    neck = sol.neck_radius() if ok else None
-    row = {
-        "step": step,
-        "scan_value": "" if scan_value is None else scan_value,
-        "coat_area_nm2": scene.get("coat.area"),
-        "spontaneous_curvature_per_nm": scene.get("coat.spontaneous_curvature"),
-        "tension_pN_per_nm": scene.get("membrane.tension"),
-        "pressure_pN_per_nm2": scene.get("membrane.pressure"),
-        "coat_bending_rigidity_pN_nm": scene.k_coat,
-        "patch_radius_nm": scene.get("membrane.patch_radius"),
-        "branch": "stable" if ok else "",
-        "status": sol.status,
-        "iterations": sol.iterations,
-        "solve_seconds": round(sol.seconds, 6),
-        "kkt_residual": sol.kkt_residual,
-        "flag": flag,
-        "message": sol.message,
-    }
-    if ok:
-        e = sol.energies
-        row.update({
-            "tip_curvature_per_nm": sol.tip_curvature / R0,
-            "tip_height_nm": sol.tip_height * R0,
-            "neck_radius_nm": "" if neck is None else neck * R0,
-            "edge_radius_nm": sol.edge_radius * R0,
-            "energy_total_kBT": e["total"] * e_kbt,
-            "energy_helfrich_kBT": e["helfrich"] * e_kbt,
-            "energy_bending_H2_kBT": e["bending_H2"] * e_kbt,
-            "energy_tension_kBT": e["tension"] * e_kbt,
-            "energy_pressure_kBT": e["pressure"] * e_kbt,
-            "volume_nm3": e["volume"] * 2 * np.pi * R0 ** 3,
-        })
-        if sol.load_multiplier is not None:
-            row["force_pN"] = force_pN(scene, sol)
-            row["load_displacement_nm"] = sol.load_displacement * R0
-    return {k: row.get(k, "") for k in SUMMARY_COLUMNS}
-
-
-def force_pN(scene: Scene, sol: Solution) -> float:
-    """Load amplitude from its multiplier; > 0 pulls the bud deeper or squeezes the neck.
-
-    For g = G(u) - t, dE*/dt = -lam (CasADi's Lagrangian f + lam g), and the dead load
-    of amplitude F conjugate to G balances when F = -dE/dG, i.e. F = lam in E* units.
-    The sign flips for loads whose positive direction is -G (pull toward -z: G is a
-    height; pinch inward: G is a radius), so F = lam * (2 pi k0 / R0) pN in both cases.
-    """
-    return sol.load_multiplier * scene.dimensionless().force_unit_pN
-
-
-def profile_arrays(scene: Scene, sol: Solution) -> dict:
-    R0 = R0_NM
-    return {
-        "s_nm": sol.s * R0, "r_nm": sol.x * R0, "z_nm": sol.y * R0, "psi": sol.psi,
-        "H_per_nm": sol.h / R0, "C_per_nm": sol.c / R0, "k_pN_nm": sol.k * scene.k_bare,
-        "area_nm2": sol.alpha * 2 * np.pi * R0 ** 2,
-        "node_area_nm2": sol.alpha_nodes[1:] * 2 * np.pi * R0 ** 2,
-        "tension_pN_per_nm": sol.tension * scene.dimensionless().tension_unit_pN_per_nm,
-    }
-
-
-def atomic_write(path: Path, data: bytes, durable: bool = False) -> None:
-    """Write to a temp file in the same folder, then rename: never half a file.
-
-    The rename is atomic against a killed process; `durable` also fsyncs (power loss).
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".", suffix=TMP_SUFFIX)
-    try:
-        os.fchmod(fd, 0o666 & ~_UMASK)     # mkstemp's 0600 would outlive the rename
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            if durable:
-                f.flush()
-                os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def remove_temp_files(d: Path) -> list:
-    """Temp files a killed process left behind (never renamed into place, so never read)."""
-    gone = []
-    if d.is_dir():
-        for p in d.glob(".*" + TMP_SUFFIX):
-            p.unlink(missing_ok=True)
-            gone.append(p)
-    return gone
-
-
-def solution_arrays(sol: Solution) -> dict:
-    """Every field of a Solution as npz entries: arrays as they are, the rest as one JSON.
-
-    npz keeps float64 arrays bit for bit and JSON writes floats by repr, which reads
-    back to the same double, so `solution_from_arrays` returns the Solution the run
-    had in memory: a resumed run warm-starts from exactly the same point.
-    """
-    arrays, scalars = {}, {}
-    for f in fields(Solution):
-        v = getattr(sol, f.name)
-        if isinstance(v, np.ndarray):
-            arrays[f.name] = v
-        else:
-            scalars[f.name] = v
-    arrays["solution"] = np.array(json.dumps(scalars, default=_json_default))
-    return arrays
-
-
-def solution_from_arrays(z) -> Solution:
-    scalars = json.loads(str(z["solution"]))
-    arrays = {f.name: np.array(z[f.name]) for f in fields(Solution) if f.name not in scalars}
-    return Solution(**scalars, **arrays)
-
-
-def read_checkpoint(path: Path) -> Optional[dict]:
-    """One step record, or None if the file is missing, damaged or of another format."""
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if "record" not in z.files:
-                return None
-            rec = json.loads(str(z["record"]))
-            if rec.get("format") != CHECKPOINT_FORMAT:
-                return None
-            prof = {k[len("profile_"):]: np.array(z[k]) for k in z.files if k.startswith("profile_")}
-            if prof:
-                prof["step"] = int(prof["step"])
-            rec["profile"] = prof or None
-            rec["solution"] = solution_from_arrays(z)
-        return rec
-    except Exception:   # a damaged file is an unfinished step, whatever numpy raises
-        return None
-
-
-def config_differences(old: dict, new: dict, ignore=("output.dir",)) -> list:
-    """'key: old -> new' for every resolved key that differs (where results go excepted)."""
-    fo, fn = cfgmod._flatten(old or {}), cfgmod._flatten(new)
-    missing = "(absent)"
-    return [f"{k}: {fo.get(k, missing)!r} in the run, {fn.get(k, missing)!r} now"
-            for k in sorted(set(fo) | set(fn))
-            if k not in ignore and fo.get(k, missing) != fn.get(k, missing)]
-
-
-def versions() -> dict:
-    import casadi
-    from .. import __version__
-    from ..solvers import ipopt
-    return {"casmem": __version__, "casadi": casadi.__version__, "ipopt": ipopt.version(),
-            "numpy": np.__version__, "python": platform.python_version()}
 
 
 class RunWriter:
@@ -219,7 +41,7 @@ class RunWriter:
         self.dir = Path(out_dir)
         self.scene = scene
         self.rows: list[dict] = []
-        self._csv_lines = [_csv_line(None)]    # summary.csv: the header, then one line per row
+        self._csv_lines = [csv_line(None)]    # summary.csv: the header, then one line per row
         self.profiles: list[dict] = []
         self.steps_meta: list[dict] = []
         self.folds: list[dict] = []
@@ -239,12 +61,7 @@ class RunWriter:
             "nondimensionalization": {"R0_nm": R0_NM, "k0_pN_nm": scene.k_bare,
                                       "alpha": "a / (2 pi R0^2)", "energy": "E / (2 pi k0)"},
             "structure": {k: getattr(structure, k) for k in ("intervals", "degree", "pressure", "rigidity", "load")},
-            "sign_conventions": {
-                "z": "bud grows toward z < 0 for C0 > 0; H(0) > 0",
-                "pressure": "p > 0 pushes along +n (into the bud); E contains + p V",
-                "force": "force_pN > 0 pulls the bud deeper (-z) or squeezes the neck (radially inward)",
-                "tension_field": "lambda(a) from the local area multipliers; natural edge condition lambda(edge) = lambda0 + k H_edge^2",
-            },
+            "sign_conventions": SIGN_CONVENTIONS,
             "branch": "stable: IPOPT converged to a local minimizer (plain continuation cannot sit on an unstable equilibrium)",
         }
         has_run = (self.dir / "run.json").exists() or any(self.ckpt_dir.glob("step_*.npz"))
@@ -344,7 +161,7 @@ class RunWriter:
                "row": row, "meta": meta, "state": state, "folds": self.folds, "events": self.events}
         arrays = solution_arrays(solution)
         arrays["scan_value"] = np.array(np.nan if meta.get("scan_value") is None else meta["scan_value"])
-        arrays["record"] = np.array(json.dumps(rec, default=_json_default))
+        arrays["record"] = np.array(json.dumps(rec, default=json_default))
         if profile is not None:
             arrays.update({("profile_" + k): v for k, v in profile.items()})
         self._write_npz(row["step"], arrays)
@@ -362,7 +179,7 @@ class RunWriter:
     def _summary_csv(self) -> str:
         """summary.csv text; rows are only appended, so each is formatted once."""
         lines = self._csv_lines
-        lines.extend(_csv_line(r) for r in self.rows[len(lines) - 1:])
+        lines.extend(csv_line(r) for r in self.rows[len(lines) - 1:])
         return "".join(lines)
 
     def flush(self, final: bool = False, status: str = "running", profiles: bool = True) -> None:
@@ -379,48 +196,6 @@ class RunWriter:
         meta = dict(self.meta, status=status, finished=status == "finished",
                     wall_seconds=self.prior_seconds + time.time() - self.started, steps=self.steps_meta,
                     folds=self.folds, events=self.events)
-        atomic_write(self.dir / "run.json", json.dumps(meta, indent=1, default=_json_default).encode(), durable=final)
+        atomic_write(self.dir / "run.json", json.dumps(meta, indent=1, default=json_default).encode(), durable=final)
 
 
-def load_records(d: Path, run_id: str) -> list:
-    """The run's step records 0, 1, 2, ... up to the first missing or damaged one.
-
-    Steps are written in order, so anything after a gap was never confirmed by the
-    steps before it: those files are removed (the resumed run rewrites them).
-    """
-    records = []
-    while True:
-        rec = read_checkpoint(d / f"step_{len(records):05d}.npz")
-        if rec is None or rec.get("run_id") != run_id or rec.get("step") != len(records):
-            break
-        records.append(rec)
-    for p in d.glob("step_*.npz"):
-        try:
-            k = int(p.stem.split("_")[1])
-        except (IndexError, ValueError):
-            continue
-        if k >= len(records):
-            p.unlink(missing_ok=True)
-    return records
-
-
-def _csv_line(row: Optional[dict]) -> str:
-    """One summary.csv line: the header for None."""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
-    w.writeheader() if row is None else w.writerow({k: _fmt(v) for k, v in row.items()})
-    return buf.getvalue()
-
-
-def _fmt(v):
-    if isinstance(v, float):   # float(): numpy 2 reprs np.float64 as "np.float64(...)"
-        return "" if not np.isfinite(v) else repr(float(v))
-    return v
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)

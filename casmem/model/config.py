@@ -104,14 +104,14 @@ def _is_group(key: str) -> bool:
     return key not in SCHEMA and any(k.startswith(key + ".") for k in SCHEMA)
 
 
-def _flatten(d: dict, prefix: str = "") -> dict:
+def flatten(d: dict, prefix: str = "") -> dict:
     out = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
         if key in SCHEMA:            # a value, even a mapping (reported by _coerce)
             out[key] = v
         elif isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
+            out.update(flatten(v, key + "."))
         elif _is_group(key):
             if v is not None:        # `stop_when:` left empty is an empty mapping
                 raise ConfigError(f"{key}: expected a mapping of its keys, got {v!r}")
@@ -199,12 +199,12 @@ def resolve(raw: Optional[dict], overrides: Optional[dict] = None) -> dict:
             raise ConfigError(f"{sec}: unknown section; known: name, " + ", ".join(SECTIONS))
         if sec in SECTIONS and v is not None and not isinstance(v, dict):
             raise ConfigError(f"{sec}: expected a mapping, got {v!r}")
-    flat = _flatten({k: (v if v is not None or k not in SECTIONS else {}) for k, v in raw.items()})
+    flat = flatten({k: (v if v is not None or k not in SECTIONS else {}) for k, v in raw.items()})
     for key, v in (overrides or {}).items():
         if _is_group(key) and not isinstance(v, dict):
             raise ConfigError(f"{key}: a section, not a key; set one of its keys, e.g. "
                               f"{next(k for k in SCHEMA if k.startswith(key + '.'))}=VALUE")
-        flat.update(_flatten({key: v}))     # --set coat={area: 1000} sets coat.area
+        flat.update(flatten({key: v}))     # --set coat={area: 1000} sets coat.area
     unknown = [k for k in flat if k not in SCHEMA]
     if unknown:
         k = unknown[0]

@@ -18,7 +18,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..transcription.solution import Solution
-from ..io.rundir import RunWriter, profile_arrays, solution_row
+from ..io.rows import profile_arrays, solution_row
+from ..io.rundir import RunWriter
 from ..model.scene import Scene, scan_values
 from ..solvers.scene_solver import SceneSolver
 

@@ -36,7 +36,7 @@ import numpy as np
 from ..solvers.continuation import Interrupts
 from ..transcription.kkt import kkt_matrix
 from ..transcription.solution import Solution
-from ..io.rundir import profile_arrays, solution_row
+from ..io.rows import profile_arrays, solution_row
 from ..model.scene import Scene
 from ..solvers.scene_solver import SceneSolver
 

@@ -151,8 +151,9 @@ def run_case(case: Case) -> dict:
     rec["wall_seconds"] = time.perf_counter() - t0
     rec["finished_at"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     rec["complete"] = True
-    from ..io.rundir import atomic_write, _json_default
-    atomic_write(d / "case.json", json.dumps(rec, indent=1, default=_json_default).encode(), durable=True)
+    from ..io.atomic import atomic_write
+    from ..io.provenance import json_default
+    atomic_write(d / "case.json", json.dumps(rec, indent=1, default=json_default).encode(), durable=True)
     return rec
 
 
@@ -432,7 +433,7 @@ def table_row(rec: dict) -> dict:
 
 
 def write_table(out: Path, recs: list) -> None:
-    from ..io.rundir import atomic_write
+    from ..io.atomic import atomic_write
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
     w.writeheader()
@@ -466,7 +467,8 @@ def _counts(recs):
 
 
 def write_provenance(out: Path, cfg: dict, recs: list, invocation: dict) -> None:
-    from ..io.rundir import atomic_write, versions, _json_default
+    from ..io.atomic import atomic_write
+    from ..io.provenance import json_default, versions
     p = out / "sweep.json"
     history = []
     try:
@@ -492,7 +494,7 @@ def write_provenance(out: Path, cfg: dict, recs: list, invocation: dict) -> None
         "case_wall_seconds_sum": float(sum(r.get("wall_seconds", 0.0) for r in recs)),
         "invocations": history,
     }
-    atomic_write(p, json.dumps(meta, indent=1, default=_json_default).encode())
+    atomic_write(p, json.dumps(meta, indent=1, default=json_default).encode())
 
 
 def main_summary(res: SweepResult) -> str:

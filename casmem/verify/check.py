@@ -122,7 +122,7 @@ def select_steps(available: list, steps: Optional[list], every: Optional[int]) -
 def rebuild(base, path) -> Item:
     """A checkpoint's Solution: the stored one (step records), else re-solved from its warm
     start (the older warm-start files: converges in one IPOPT iteration, H(0) unchanged to 1e-14)."""
-    from ..io import rundir as outputs
+    from ..io.records import read_checkpoint
     step = int(Path(path).stem.split("_")[1])
     unreadable = f"unreadable checkpoint {Path(path).name}"
     try:
@@ -134,7 +134,7 @@ def rebuild(base, path) -> Item:
     value = None if not math.isfinite(value) else value
     scene = _scene_at(base, value)
     if "record" in files:
-        rec = outputs.read_checkpoint(Path(path))
+        rec = read_checkpoint(Path(path))
         if rec is not None:
             sol = rec["solution"]
             if not sol.converged:

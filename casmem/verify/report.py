@@ -37,7 +37,7 @@ def out_paths(out, default_dir: Path, stem: str = "check"):
 
 def write_report(rows: list, columns: list, meta: dict, csv_path: Path, json_path: Path) -> None:
     """The rows (their `columns`) as CSV, and with `meta` as JSON."""
-    from ..io.rundir import atomic_write
+    from ..io.atomic import atomic_write
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n", extrasaction="ignore")
@@ -50,7 +50,7 @@ def write_report(rows: list, columns: list, meta: dict, csv_path: Path, json_pat
 
 
 def provenance(**extra) -> dict:
-    from ..io.rundir import versions
+    from ..io.provenance import versions
     from ..model.energy import ENERGY_CONVENTION
     return dict(casmem_check=1, versions=versions(), energy_convention=ENERGY_CONVENTION,
                 created=time.strftime("%Y-%m-%dT%H:%M:%S%z"), **extra)

@@ -1,0 +1,99 @@
+"""Solution -> physical units: the summary.csv row and the profile arrays of one solution."""
+from __future__ import annotations
+
+import csv
+import io
+from typing import Optional
+
+import numpy as np
+
+from ..model import energy
+from ..model.physics import R0_NM
+from ..model.scene import Scene
+from ..transcription.solution import Solution
+
+SUMMARY_COLUMNS = [
+    "step", "scan_value", "coat_area_nm2", "spontaneous_curvature_per_nm", "tension_pN_per_nm",
+    "tip_curvature_per_nm", "tip_height_nm", "neck_radius_nm", "edge_radius_nm",
+    "energy_total_kBT", "energy_helfrich_kBT", "energy_bending_H2_kBT", "energy_tension_kBT",
+    "energy_pressure_kBT", "force_pN", "branch", "status", "iterations", "solve_seconds",
+    # beyond the contract
+    "pressure_pN_per_nm2", "coat_bending_rigidity_pN_nm", "patch_radius_nm",
+    "load_displacement_nm", "load_target", "volume_nm3", "kkt_residual", "flag", "message",
+]
+
+
+def solution_row(scene: Scene, sol: Solution, step: int, scan_value, flag: str = "") -> dict:
+    """One summary row in physical units."""
+    dim = scene.dimensionless()
+    R0 = dim.R0
+    ok = sol.converged
+    neck = sol.neck_radius() if ok else None
+    row = {
+        "step": step,
+        "scan_value": "" if scan_value is None else scan_value,
+        "coat_area_nm2": scene.get("coat.area"),
+        "spontaneous_curvature_per_nm": scene.get("coat.spontaneous_curvature"),
+        "tension_pN_per_nm": scene.get("membrane.tension"),
+        "pressure_pN_per_nm2": scene.get("membrane.pressure"),
+        "coat_bending_rigidity_pN_nm": scene.k_coat,
+        "patch_radius_nm": scene.get("membrane.patch_radius"),
+        "branch": "stable" if ok else "",
+        "status": sol.status,
+        "iterations": sol.iterations,
+        "solve_seconds": round(sol.seconds, 6),
+        "kkt_residual": sol.kkt_residual,
+        "flag": flag,
+        "message": sol.message,
+    }
+    if ok:
+        row.update({
+            "tip_curvature_per_nm": sol.tip_curvature / R0,
+            "tip_height_nm": sol.tip_height * R0,
+            "neck_radius_nm": "" if neck is None else neck * R0,
+            "edge_radius_nm": sol.edge_radius * R0,
+            "volume_nm3": sol.energies["volume"] * 2 * np.pi * R0 ** 3,
+        })
+        row.update({f"energy_{k}_kBT": energy.to_kBT(sol.energies[k], dim, scene.kbt) for k in energy.TERMS})
+        if sol.load_multiplier is not None:
+            row["force_pN"] = force_pN(scene, sol)
+            row["load_displacement_nm"] = sol.load_displacement * R0
+    return {k: row.get(k, "") for k in SUMMARY_COLUMNS}
+
+
+def force_pN(scene: Scene, sol: Solution) -> float:
+    """Load amplitude from its multiplier; > 0 pulls the bud deeper or squeezes the neck.
+
+    For g = G(u) - t, dE*/dt = -lam (CasADi's Lagrangian f + lam g), and the dead load
+    of amplitude F conjugate to G balances when F = -dE/dG, i.e. F = lam in E* units.
+    The sign flips for loads whose positive direction is -G (pull toward -z: G is a
+    height; pinch inward: G is a radius), so F = lam * (2 pi k0 / R0) pN in both cases.
+    """
+    return sol.load_multiplier * scene.dimensionless().force_unit_pN
+
+
+def profile_arrays(scene: Scene, sol: Solution) -> dict:
+    R0 = R0_NM
+    return {
+        "s_nm": sol.s * R0, "r_nm": sol.x * R0, "z_nm": sol.y * R0, "psi": sol.psi,
+        "H_per_nm": sol.h / R0, "C_per_nm": sol.c / R0, "k_pN_nm": sol.k * scene.k_bare,
+        "area_nm2": sol.alpha * 2 * np.pi * R0 ** 2,
+        "node_area_nm2": sol.alpha_nodes[1:] * 2 * np.pi * R0 ** 2,
+        "tension_pN_per_nm": sol.tension * scene.dimensionless().tension_unit_pN_per_nm,
+    }
+
+
+def csv_line(row: Optional[dict]) -> str:
+    """One summary.csv line: the header for None."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
+    w.writeheader() if row is None else w.writerow({k: fmt_value(v) for k, v in row.items()})
+    return buf.getvalue()
+
+
+def fmt_value(v):
+    if isinstance(v, float):   # float(): numpy 2 reprs np.float64 as "np.float64(...)"
+        return "" if not np.isfinite(v) else repr(float(v))
+    return v
+
+
