@@ -4,6 +4,6 @@
 name: snapthrough in C0 traced at 0.02 pN/nm
 membrane: {bending_rigidity: 320, tension: 0.02, pressure: 0.0, patch_radius: 400}
 coat: {area: 20000, spontaneous_curvature: 0.005, edge_sharpness: 20}
-scan: {parameter: coat.spontaneous_curvature, start: 0.005, stop: 0.05, steps: 60, trace: true,
+scan: {parameter: coat.spontaneous_curvature, start: 0.005, stop: 0.05, steps: 60, method: trace,
        stop_when: {neck_radius_below: 5}}
 output: {dir: results/snapthrough-trace-c0}

@@ -6,6 +6,6 @@
 name: snapthrough traced at intermediate tension (0.02 pN/nm)
 membrane: {bending_rigidity: 320, tension: 0.02, pressure: 0.0, patch_radius: 400}
 coat: {area: 10000, spontaneous_curvature: 0.02, edge_sharpness: 20}
-scan: {parameter: coat.area, start: 10000, stop: 31416, steps: 120, trace: true,
+scan: {parameter: coat.area, start: 10000, stop: 31416, steps: 120, method: trace,
        stop_when: {neck_radius_below: 5}}
 output: {dir: results/snapthrough-trace}

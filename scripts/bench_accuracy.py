@@ -25,7 +25,7 @@ from casmem.model import config as cfgmod
 from casmem.model.scene import Scene
 from casmem.solvers.scene_solver import SceneSolver
 from casmem.verify.bvp import solve_shape_bvp
-from casmem.verify.check import bvp_guess
+from casmem.verify.bvp import guess_from_solution
 
 TENSIONS = (0.002, 0.02)
 AREAS = (10000.0, 18000.0)
@@ -98,7 +98,7 @@ def main(argv=None):
             h_ref = ref.tip_curvature
             dim = scene(lam, area, *REF).dimensionless()
             # the BVP's warm start: the NLP at the neighbouring coat area (240 x 4)
-            g = bvp_guess(reach(lam, area - STEP, 240, 4, cache))
+            g = guess_from_solution(reach(lam, area - STEP, 240, 4, cache))
             check = solve_shape_bvp(dim, g, edge="natural", tol=1e-8)
             ref_vs_bvp = abs(h_ref / check.tip_curvature - 1)
             print(f"lambda0={lam} area={area:g}: H_ref(0) R0 = {h_ref:.12f}, "

@@ -28,7 +28,7 @@ from casmem.model import config as cfgmod
 from casmem.verify.bvp import solve_shape_bvp
 from casmem.verify.bvp_fold import (FoldSolveError, guess_from_result, locate_fold, narrow_bracket,
                              walk_tip_curvature)
-from casmem.verify.check import bvp_guess
+from casmem.verify.bvp import guess_from_solution
 from casmem.model.physics import vesiculation_number
 from casmem.model.scene import Scene
 from casmem.solvers.scene_solver import SceneSolver
@@ -43,7 +43,7 @@ def nlp_guess(sc):
     sol = SceneSolver(sc).solve(sc)
     if not sol.converged:
         raise SystemExit(f"NLP at 20,000 nm^2 did not converge: {sol.message}")
-    g = bvp_guess(sol)
+    g = guess_from_solution(sol)
     return sol, g
 
 

@@ -174,9 +174,9 @@ def _rel(a, b, floor):
 def first_integral(scene, sol):
     """max |F| beyond 5/gamma of the coat edge, relative to the largest term of F."""
     from casmem.verify.bvp import first_integral_residual
-    from casmem.verify.check import bvp_guess
+    from casmem.verify.bvp import guess_from_solution
     dim = scene.dimensionless()
-    g = bvp_guess(sol)
+    g = guess_from_solution(sol)
     a, x, y, psi, h, lam = (g[k] for k in ("alpha", "x", "y", "psi", "h", "lam"))
     F = first_integral_residual(a, x, y, psi, h, lam, dim)
     c, k = dim.c(a), dim.k(a)
@@ -223,9 +223,9 @@ def mesh_doubling(scene, sol):
 def bvp_check(scene, sol, ref):
     """solve_bvp on the shape equations from the (finer) solution `ref`: (status, dH, seconds)."""
     from casmem.verify.bvp import solve_shape_bvp
-    from casmem.verify.check import bvp_guess
+    from casmem.verify.bvp import guess_from_solution
     dim = scene.dimensionless()
-    g = bvp_guess(ref)
+    g = guess_from_solution(ref)
     t = time.perf_counter()
     try:
         r = solve_shape_bvp(dim, g, edge="natural", tol=1e-6, max_nodes=30000)

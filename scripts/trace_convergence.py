@@ -39,7 +39,7 @@ def main():
         tr, wall = trace(n, a.start)
         row = {"intervals": n, "wall_s": round(wall, 2), "points": len(tr.points), "solves": tr.solves,
                "stopped_by": tr.stopped_by}
-        for f in tr.folds:
+        for f in (f.as_dict() for f in tr.folds):
             row[f"{f['turn']}_area_nm2"] = f["value"]
             row[f"{f['turn']}_H0_per_nm"] = f["tip_curvature_per_nm"]
         rows.append(row)

@@ -14,7 +14,7 @@ from casmem.model import config as cfgmod
 from casmem.verify.bvp import solve_shape_bvp
 from casmem.verify.bvp_fold import (guess_from_result, locate_fold, narrow_bracket,
                              solve_area_for_tip_curvature, walk_tip_curvature)
-from casmem.verify.check import bvp_guess
+from casmem.verify.bvp import guess_from_solution
 from casmem.model.physics import area_to_alpha
 from casmem.model.scene import Scene
 from casmem.solvers.scene_solver import SceneSolver
@@ -26,7 +26,7 @@ def _nlp_guess(flat):
     sc = Scene(cfgmod.resolve({}, flat))
     sol = SceneSolver(sc).solve(sc)
     assert sol.converged, sol.message
-    g = bvp_guess(sol)
+    g = guess_from_solution(sol)
     return sc, sol, g
 
 
@@ -113,7 +113,7 @@ def test_open_and_closed_folds_match_the_tracer():
         "membrane.tension": 0.02, "scan.parameter": "coat.area", "scan.start": 15000.0,
         "scan.stop": 31416.0, "scan.steps": 120, "scan.stop_when.neck_radius_below": 5.0}))
     tr = Tracer(trace_scene, progress=False).run()
-    folds = {f["turn"]: f for f in tr.folds}
+    folds = {f.turn: f.as_dict() for f in tr.folds}
     assert set(folds) >= {"maximum", "minimum"}, tr.folds
     for kind in ("maximum", "minimum"):
         t, b = folds[kind], bvp[kind]

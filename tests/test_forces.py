@@ -65,13 +65,13 @@ def test_multiplier_is_first_integral_force(kind):
     from scipy.integrate import cumulative_trapezoid
     from casmem.verify.bvp import first_integral_residual
     from casmem.model.physics import area_to_alpha, coat_switch
-    from casmem.verify.check import bvp_guess
+    from casmem.verify.bvp import guess_from_solution
     sc = make_scene(**{**BASE, "mesh.intervals": 160, "load.type": kind, "load.control": "displacement"})
     sv = SceneSolver(sc)
     free = sv.free_start(sc)
     sol = sv.solve(sc, free, load_target=free.load_displacement + (-0.05 if kind == "collar_pinch" else -0.5))
     assert sol.converged
-    dim, g = sc.dimensionless(), bvp_guess(sol)
+    dim, g = sc.dimensionless(), guess_from_solution(sol)
     a, f = g["alpha"], sol.load_multiplier
     F = first_integral_residual(a, g["x"], g["y"], g["psi"], g["h"], g["lam"], dim)
     if kind == "coat_pull":

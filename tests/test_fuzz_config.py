@@ -421,13 +421,13 @@ def value_for(key, spec, draw):
 def valid_configs(draw):
     flat = {}
     skip = {"coat.area", "load.band_start", "load.band_width", "load.type", "load.control", "output.dir"}
-    skip |= {k for k in SCHEMA if k.startswith("scan.") and k not in ("scan.steps", "scan.spacing", "scan.trace",
+    skip |= {k for k in SCHEMA if k.startswith("scan.") and k not in ("scan.steps", "scan.spacing", "scan.method",
                                                                        "scan.stop_when.neck_radius_below")}
     for key, spec in SCHEMA.items():
         if key not in skip and draw(st.booleans()):
             flat[key] = value_for(key, spec, draw)
-    if flat.get("scan.trace"):
-        flat["scan.trace"] = False             # issue 6: not part of `run` yet
+    if flat.get("scan.method") == "trace":
+        flat["scan.method"] = "continuation"   # tracing is tested in test_trace
     R = flat.get("membrane.patch_radius", PATCH.default)
     patch = math.pi * R ** 2
     coat = flat["coat.area"] = draw(floats(0.0, 0.9)) * patch

@@ -14,7 +14,7 @@ from casmem.solvers.scene_solver import SceneSolver
 from casmem.verify.bvp import solve_shape_bvp, first_integral_residual
 from casmem.verify.linear import linear_solution
 from casmem.verify.bvp import guess_from_linear
-from casmem.verify.check import bvp_guess
+from casmem.verify.bvp import guess_from_solution
 
 # a coat-growing point: lambda0 = 0.02 pN/nm, 10000 nm^2 of coat, C0 = 0.02 1/nm, alpha_max 200
 GROW = {"membrane.tension": 0.02, "coat.area": 10000.0, "coat.spontaneous_curvature": 0.02,
@@ -67,7 +67,7 @@ def collocation_moment(sol, dim):
 def grow():
     sc, sol = _solve(GROW)
     dim = sc.dimensionless()
-    g = bvp_guess(sol)
+    g = guess_from_solution(sol)
     rn = solve_shape_bvp(dim, g, edge="natural", tol=1e-8)
     rp = solve_shape_bvp(dim, g, edge="paper", tol=1e-8)
     assert rn.status == 0 and rp.status == 0
@@ -149,7 +149,7 @@ def test_nlp_first_integral(grow):
     5/gamma from the edge. With L from the NLP's own polynomials (psi'' of the degree-d psi
     polynomial) it is worse near the edge (5e-3) and 8.6e-7 beyond 10/gamma."""
     dim, sol, _, _ = grow
-    g = bvp_guess(sol)
+    g = guess_from_solution(sol)
     scale = np.max(np.abs(g["x"] * np.sin(g["psi"]) * g["lam"]))
     F = first_integral_residual(g["alpha"], g["x"], g["y"], g["psi"], g["h"], g["lam"], dim)
     away = np.abs(g["alpha"] - dim.alpha0) > 5.0 / dim.gamma

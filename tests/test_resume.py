@@ -317,3 +317,41 @@ def test_atomic_write_survives_sigkill(tmp_path):
         assert sorted(remove_temp_files(tmp_path)) == sorted(others)
         assert list(tmp_path.iterdir()) == [target]
     print(f"{leftovers} temp files left by 4 kills, all removed")
+
+
+TRACE_SCENE = {
+    "name": "traced resume test",
+    "membrane": {"tension": 0.02},
+    "coat": {"area": 15000, "spontaneous_curvature": 0.02},
+    "scan": {"parameter": "coat.area", "start": 15000, "stop": 31416, "steps": 60, "method": "trace",
+             "stop_when": {"neck_radius_below": 5}},
+    "mesh": {"intervals": 60},
+}
+
+
+@pytest.fixture(scope="module")
+def traced_reference(tmp_path_factory):
+    d = tmp_path_factory.mktemp("traced")
+    cfg = write_cfg(d, TRACE_SCENE)
+    assert run(cfg, d / "out") == 0
+    held = [r["flag"] for r in table(d / "out")]
+    # the trace switches control (coat height -> collar radius -> free) and passes both folds
+    assert len(set(held)) == 3, set(held)
+    assert len(json.loads((d / "out" / "run.json").read_text())["folds"]) == 2
+    return cfg, d / "out"
+
+
+@pytest.mark.parametrize("where", ["first_point", "before_switch", "after_switch", "free"])
+def test_traced_run_resumes_to_the_uninterrupted_result(traced_reference, tmp_path, where):
+    """A trace killed anywhere (before a fold, across the switch of control, on the free
+    closed branch) resumes from its step records to the same rows, profiles, folds and barriers."""
+    cfg, ref = traced_reference
+    flags = [r["flag"] for r in table(ref)]
+    collar = flags.index("held: collar mean radius")
+    free = flags.index("held: nothing (free continuation)")
+    n = {"first_point": 1, "before_switch": collar - 1, "after_switch": collar + 1, "free": free + 1}[where]
+    out = copy_killed_after(ref, tmp_path / "out", n)
+    assert run(cfg, out, "--resume") == 0
+    assert_same_run(out, ref)
+    ja, jb = (json.loads((d / "run.json").read_text()) for d in (out, ref))
+    assert json.dumps(ja["barriers"]) == json.dumps(jb["barriers"])

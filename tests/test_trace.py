@@ -33,8 +33,8 @@ def traced():
 def test_s_curve_has_two_folds_and_an_unstable_middle(traced):
     sc, tr = traced
     assert "neck radius below" in tr.stopped_by          # traced all the way to closure
-    assert [f["turn"] for f in tr.folds] == ["maximum", "minimum"]
-    a_open, a_closed = tr.folds[0]["value"], tr.folds[1]["value"]
+    assert [f.turn for f in tr.folds] == ["maximum", "minimum"]
+    a_open, a_closed = tr.folds[0].value, tr.folds[1].value
     assert a_closed < a_open
     v = np.array([p.value for p in tr.points])
     br = [p.branch for p in tr.points]
@@ -48,7 +48,7 @@ def test_s_curve_has_two_folds_and_an_unstable_middle(traced):
     assert v[idx[0]:].min() >= a_closed * (1 - 1e-9)
     assert np.all((v[idx] > a_closed * (1 - 1e-9)) & (v[idx] < a_open * (1 + 1e-9)))
     h = np.array([p.solution.tip_curvature for p in tr.points]) / 20.0
-    assert np.all((h[idx] > tr.folds[0]["tip_curvature_per_nm"]) & (h[idx] < tr.folds[1]["tip_curvature_per_nm"]))
+    assert np.all((h[idx] > tr.folds[0].tip_curvature_per_nm) & (h[idx] < tr.folds[1].tip_curvature_per_nm))
     # every traced point is a free equilibrium: the held displacement carries no force
     assert max(abs(p.solution.load_multiplier or 0.0) for p in tr.points) < 1e-8
 
@@ -109,9 +109,9 @@ def test_folds_converge_under_mesh_refinement(traced):
     _, tr = traced
     _, fine = trace(**{"mesh.intervals": 120, "scan.start": 16500.0})
     for a, b in zip(tr.folds, fine.folds):
-        assert a["turn"] == b["turn"]
-        assert abs(a["value"] / b["value"] - 1) < 1e-5
-        assert abs(a["tip_curvature_per_nm"] / b["tip_curvature_per_nm"] - 1) < 1e-3
+        assert a.turn == b.turn
+        assert abs(a.value / b.value - 1) < 1e-5
+        assert abs(a.tip_curvature_per_nm / b.tip_curvature_per_nm - 1) < 1e-3
 
 
 def test_plain_continuation_brackets_the_traced_open_fold(traced):
@@ -126,15 +126,15 @@ def test_plain_continuation_brackets_the_traced_open_fold(traced):
     f = cont.folds[0]
     # slack 1e-6: both meshes adapt to their own warm starts, and the fold at 60 intervals
     # is itself 2e-7 from the converged one (scripts/trace_convergence.py)
-    assert f["value_last_on_branch"] * (1 - 1e-6) <= tr.folds[0]["value"] <= f["value_first_after_jump"] * (1 + 1e-6)
+    assert f.value_last_on_branch * (1 - 1e-6) <= tr.folds[0].value <= f.value_first_after_jump * (1 + 1e-6)
 
 
 def test_fold_in_spontaneous_curvature():
     sc, tr = trace(**{"scan.parameter": "coat.spontaneous_curvature", "coat.area": 20000.0,
                       "coat.spontaneous_curvature": 0.015, "scan.start": 0.015, "scan.stop": 0.05,
                       "scan.steps": 40})
-    assert [f["turn"] for f in tr.folds] == ["maximum", "minimum"]
-    assert tr.folds[1]["value"] < tr.folds[0]["value"]
+    assert [f.turn for f in tr.folds] == ["maximum", "minimum"]
+    assert tr.folds[1].value < tr.folds[0].value
     p = [q for q in tr.points if q.branch == "unstable"][2]
     inert = free_inertia(sc.with_value("coat.spontaneous_curvature", p.value), p.solution)
     assert inert.branch == "unstable"

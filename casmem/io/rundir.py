@@ -136,25 +136,30 @@ class RunWriter:
             self.events.append(f"resumed after {n} finished steps")
 
     # --- per step ---------------------------------------------------------------
-    def add(self, row: dict, profile: Optional[dict], meta: dict, checkpoint: Optional[dict] = None,
-            *, solution: Optional[Solution] = None, state: Optional[dict] = None) -> None:
-        """Record one step: its checkpoint file first, then summary.csv and run.json.
-
-        With `solution` and `state` (what continuation passes) the checkpoint is a full
-        step record that --resume can continue from; `checkpoint` alone (a dict of
-        arrays) writes the older warm-start file for drivers without resume.
-        """
+    def add(self, row: dict, profile: Optional[dict], meta: dict, *, solution: Solution, state: dict) -> None:
+        """Record one step: its step record first (what --resume continues from), then
+        summary.csv and run.json."""
         if profile is not None:
             profile = dict(profile, step=row["step"])
-        if solution is not None and state is not None:
-            self.write_record(row, profile, meta, solution, state)
-        elif profile is not None and checkpoint is not None:
-            self.write_checkpoint(row["step"], profile, checkpoint)
+        self.write_record(row, profile, meta, solution, state)
         self.rows.append(row)
         if profile is not None:
             self.profiles.append(profile)
         self.steps_meta.append(meta)
         self.flush(profiles=len(self.rows) % self.PROFILE_EVERY == 0)
+
+    def amend(self, row: dict, profile: Optional[dict], meta: dict, *, solution: Solution, state: dict) -> None:
+        """Replace the last step (same step number): its record, row, profile and meta."""
+        if profile is not None:
+            profile = dict(profile, step=row["step"])
+        self.write_record(row, profile, meta, solution, state)
+        if self.profiles and self.profiles[-1]["step"] == row["step"]:
+            self.profiles.pop()
+        if profile is not None:
+            self.profiles.append(profile)
+        self.rows[-1], self.steps_meta[-1] = row, meta
+        del self._csv_lines[len(self.rows):]      # the last row is formatted again
+        self.flush(profiles=False)
 
     def write_record(self, row, profile, meta, solution: Solution, state: dict) -> None:
         rec = {"format": CHECKPOINT_FORMAT, "run_id": self.meta["run_id"], "step": row["step"],
@@ -165,10 +170,6 @@ class RunWriter:
         if profile is not None:
             arrays.update({("profile_" + k): v for k, v in profile.items()})
         self._write_npz(row["step"], arrays)
-
-    def write_checkpoint(self, step: int, profile: dict, data: dict) -> None:
-        """Per-step file (profile + NLP warm start), without a resume record."""
-        self._write_npz(step, {**{("profile_" + k): v for k, v in profile.items()}, **data})
 
     def _write_npz(self, step: int, arrays: dict) -> None:
         self.ckpt_dir.mkdir(parents=True, exist_ok=True)

@@ -68,7 +68,7 @@ SCHEMA: dict[str, Key] = {
     "scan.steps": Key(int, 50, 1, 100000, doc="number of solutions from start to stop, both included"),
     "scan.spacing": Key(str, "linear", choices=("linear", "log"), doc="grid spacing"),
     "scan.stop_when.neck_radius_below": Key(float, None, 0.0, None, open_lo=True, nullable=True, doc="stop when the neck radius (nm) falls below this"),
-    "scan.trace": Key(bool, False, doc="trace the whole equilibrium curve through folds (stable and unstable branches; scan.steps sets the resolution in the scanned parameter)"),
+    "scan.method": Key(str, "continuation", choices=("continuation", "trace"), doc="continuation: natural-parameter continuation with fold detection; trace: the whole equilibrium curve through folds (stable and unstable branches; scan.steps sets the resolution in the scanned parameter)"),
     "mesh.intervals": Key(int, 120, 8, 20000, doc="material intervals N"),
     "mesh.degree": Key(int, 4, 1, 8, doc="Radau collocation degree"),
     "mesh.edge_cluster": Key(float, 12.0, 0.0, 1000.0, doc="node clustering at the coat edge (0: none)"),
@@ -205,6 +205,8 @@ def resolve(raw: Optional[dict], overrides: Optional[dict] = None) -> dict:
             raise ConfigError(f"{key}: a section, not a key; set one of its keys, e.g. "
                               f"{next(k for k in SCHEMA if k.startswith(key + '.'))}=VALUE")
         flat.update(flatten({key: v}))     # --set coat={area: 1000} sets coat.area
+    if "scan.trace" in flat:
+        raise ConfigError("scan.trace: replaced by scan.method (trace: true -> method: trace)")
     unknown = [k for k in flat if k not in SCHEMA]
     if unknown:
         k = unknown[0]
@@ -253,14 +255,14 @@ def _cross_check(c: dict) -> None:
                 raise ConfigError(f"scan.start: patch_radius {low:g} nm leaves no room for coat.area {c['coat.area']:g} nm^2")
         if par.startswith("load.") and c["load.type"] is None:
             raise ConfigError(f"scan.parameter: {par} needs a load (load.type)")
-    if c["scan.trace"]:
+    if c["scan.method"] == "trace":
         # the tracer deepens the bud (coat height down, then the neck in): growing coats
         if par not in TRACEABLE:
-            raise ConfigError(f"scan.trace: tracing needs scan.parameter in {', '.join(TRACEABLE)} (got {par})")
+            raise ConfigError(f"scan.method: trace needs scan.parameter in {', '.join(TRACEABLE)} (got {par})")
         if not c["scan.stop"] > c["scan.start"]:
-            raise ConfigError("scan.trace: trace with scan.stop > scan.start (a growing coat)")
+            raise ConfigError("scan.method: trace with scan.stop > scan.start (a growing coat)")
         if c["load.type"] is not None:
-            raise ConfigError("scan.trace: the tracer holds the coat height or the neck itself; set load.type: null")
+            raise ConfigError("scan.method: the tracer holds the coat height or the neck itself; set load.type: null")
     if c["load.type"] is None:
         return
     if c["load.type"] == "collar_pinch":
@@ -312,6 +314,22 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 
 def load_config(path, overrides: Optional[list[str]] = None) -> dict:
+    """The resolved config of a YAML file with `--set key=value` overrides (strings)."""
+    return resolve(read_yaml(path), dict(parse_override(t) for t in (overrides or [])))
+
+
+def load(config, overrides: Optional[dict] = None) -> dict:
+    """The resolved config of a YAML path or a dict with the YAML's keys, with dotted-key
+    overrides ({"membrane.tension": 0.2}); ConfigError names the key and what is allowed."""
+    if isinstance(config, dict):
+        return resolve(copy.deepcopy(config), overrides)
+    if not isinstance(config, (str, bytes)) and not hasattr(config, "__fspath__"):
+        raise ConfigError(f"config: expected a YAML path or a dict, got {type(config).__name__}")
+    return resolve(read_yaml(config), overrides)
+
+
+def read_yaml(path) -> dict:
+    """A config file's raw mapping (not yet validated)."""
     try:
         with open(path, encoding="utf-8") as f:
             raw = yaml.safe_load(f)
@@ -329,8 +347,7 @@ def load_config(path, overrides: Optional[list[str]] = None) -> dict:
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: expected a mapping of sections (membrane:, coat:, ...) at the top level, "
                           f"got {type(raw).__name__}")
-    ov = dict(parse_override(t) for t in (overrides or []))
-    return resolve(raw, ov)
+    return raw
 
 
 def slug(name: str) -> str:

@@ -1,4 +1,4 @@
-"""Natural-parameter continuation over any numeric config key.
+"""Natural-parameter continuation over any numeric config key (scan.method: continuation).
 
 Each step re-solves the same NLP warm-started from the previous solution. A step
 that fails is retried in halved sub-steps. A step whose result jumps (the tip
@@ -9,30 +9,17 @@ are recorded, never silently joined.
 """
 from __future__ import annotations
 
-import os
-import signal
-import threading
-from dataclasses import asdict, dataclass, field, replace
-from typing import Callable, Optional
+from dataclasses import asdict, dataclass, replace
+from typing import Optional
 
 import numpy as np
 
+from .driver import Driver, Step
+from .scene_solver import SceneSolver
+from ..model import energy
+from ..model.scene import scan_values
+from ..result import Fold
 from ..transcription.solution import Solution
-from ..io.rows import profile_arrays, solution_row
-from ..io.rundir import RunWriter
-from ..model.scene import Scene, scan_values
-from ..solvers.scene_solver import SceneSolver
-
-
-@dataclass
-class Step:
-    value: Optional[float]
-    scene: Scene
-    solution: Solution
-    substeps: int = 1
-    halvings: int = 0
-    flag: str = ""
-    reached: Optional[tuple] = None   # (value, solution) last converged on the way, if it failed
 
 
 def _obs(sol: Solution) -> np.ndarray:
@@ -47,33 +34,38 @@ def distance(a: Solution, b: Solution, c0: float) -> float:
 
 
 @dataclass
-class Continuation:
-    scene: Scene
-    writer: Optional[RunWriter] = None
-    progress: bool = True
-    on_step: Optional[Callable[[Step], None]] = None
-    steps: list = field(default_factory=list)
-    folds: list = field(default_factory=list)
-    stopped_by: str = ""
+class LoopState:
+    """Everything the scan loop carries from one step to the next (JSON-able).
 
-    def __post_init__(self):
+    The warm start itself is the Solution of step `prev_k`; `prev_d`/`prev_h` are the
+    last change and step size that predict the next change (the jump test).
+    """
+    next_k: int = 0
+    prev_k: Optional[int] = None
+    prev_v: Optional[float] = None
+    prev_d: Optional[float] = None
+    prev_h: Optional[float] = None
+    fails: int = 0
+    stopped_by: str = ""
+    done: bool = False
+
+
+class Continuation(Driver):
+    """Natural-parameter continuation of the scene's scan (a single solve without a scan)."""
+
+    method = "continuation"
+
+    def __init__(self, scene, writer=None, progress: bool = True, on_step=None):
+        super().__init__(scene, writer, progress, on_step)
         self._prev: Optional[Solution] = None    # the warm start: the last converged solution
-        self._pending_folds: list = []
-        self._interrupts = Interrupts()
-        self.solver = SceneSolver(self.scene)
-        self.par = self.scene.get("scan.parameter")
-        self.c0 = self.scene.dimensionless().c0
-        sc = self.scene
-        self.max_halvings = sc.get("solver.max_halvings")
-        self.jump_threshold = sc.get("solver.jump_threshold")
-        self.neck_stop = sc.get("scan.stop_when.neck_radius_below")
+        self.solver = SceneSolver(scene)
+        self.max_halvings = scene.get("solver.max_halvings")
+        self.jump_threshold = scene.get("solver.jump_threshold")
+        self.neck_stop = scene.get("scan.stop_when.neck_radius_below")
 
     # ------------------------------------------------------------------
-    def scene_at(self, value: float) -> Scene:
-        return self.scene if self.par is None else self.scene.with_value(self.par, value)
-
     def solve_at(self, value, warm: Optional[Solution]) -> Solution:
-        self._interrupts.check()
+        self.check_interrupt()
         return self.solver.solve(self.scene_at(value), warm)
 
     def advance(self, v0, sol0: Optional[Solution], v1) -> Step:
@@ -116,7 +108,7 @@ class Continuation:
         """
         sc = self.scene_at(v1)
         long = SceneSolver(sc, max_iter=1000)
-        self._interrupts.check()
+        self.check_interrupt()
         s = long.solve(sc, sol_last)
         if s.converged:
             return s
@@ -124,14 +116,14 @@ class Continuation:
         c0 = sc.get("coat.spontaneous_curvature")
         warm = sol_last
         for f in (1.3, 1.15, 1.05, 1.0):
-            self._interrupts.check()
+            self.check_interrupt()
             s = long.solve(sc.with_value("coat.spontaneous_curvature", c0 * f), warm)
             if not s.converged:
                 break
             warm = s
         else:
             return s
-        self._interrupts.check()
+        self.check_interrupt()
         s = long.solve(sc, None)
         return s if s.converged else None
 
@@ -172,80 +164,39 @@ class Continuation:
     def values(self) -> np.ndarray:
         return scan_values(self.scene) if self.par is not None else np.array([np.nan])
 
-    def run(self):
-        """Walk the scan; with a resumed writer, continue from its last finished step."""
+    def walk(self, st: Optional[LoopState]) -> None:
         values = self.values()
-        records = getattr(self.writer, "records", None) or []
-        st = self.restore(records) if records else LoopState()
-        bar = None
-        if self.progress and not st.done:
-            try:
-                from tqdm import tqdm
-                bar = tqdm(total=len(values), initial=st.next_k, delay=2.0, disable=None, unit="step",
-                           dynamic_ncols=True, desc=self.scene.get("name")[:30])
-            except ImportError:  # progress is a nicety, never a failure
-                bar = None
-        try:
-            with self._interrupts:
-                while not st.done:
-                    self._interrupts.check()
-                    k = st.next_k
-                    v = None if np.isnan(values[k]) else float(values[k])
-                    step, st = self.take_step(k, v, st, last=k == len(values) - 1)
-                    self.emit(k, step, st)
-                    if bar is not None:
-                        bar.update(1)
-                        sol = step.solution
-                        if sol.converged and v is not None:
-                            R0 = self.scene.dimensionless().R0
-                            bar.set_postfix_str(f"{self.par}={v:.5g} H0={sol.tip_curvature / R0:.4g}/nm")
-        finally:
-            if bar is not None:
-                bar.close()
-        return self
+        st = st or LoopState()
+        if not st.done:
+            self.start_progress(len(values), st.next_k)
+        while not st.done:
+            self.check_interrupt()
+            k = st.next_k
+            v = None if np.isnan(values[k]) else float(values[k])
+            step, st = self.take_step(k, v, st, last=k == len(values) - 1)
+            self.stopped_by = st.stopped_by
+            self.emit(step, asdict(st))
+            sol = step.solution
+            self.bar.update(f"{self.par}={v:.5g} H0={sol.tip_curvature / self.R0:.4g}/nm"
+                            if sol.converged and v is not None else "")
 
-    def take_step(self, k: int, v, st: "LoopState", last: bool):
+    def take_step(self, k: int, v, st: LoopState, last: bool):
         """Step k of the scan from loop state `st`: the Step to record and the next state."""
-        prev_v, prev, prev_d, prev_h, fails = st.prev_v, self._prev, st.prev_d, st.prev_h, st.fails
-        prev_k = st.prev_k
+        prev_v, prev, prev_k = st.prev_v, self._prev, st.prev_k
         step = self.advance(prev_v, prev, v)
-        sol = step.solution
-        if not sol.converged and prev is not None and step.halvings > self.max_halvings:
-            # the step could not be completed even in tiny sub-steps: the branch
-            # ends (a fold) between the last reachable value and v
-            reached = step.reached
-            other = self.jump(*reached, v)
-            if other is not None:
-                self.record_fold(reached[0], reached[1], v, other,
-                                 note="continuation could not pass this value: the branch "
-                                      "ends at a fold; the solver jumped to another branch")
-                step = Step(v, self.scene_at(v), replace(other, seconds=sol.seconds + other.seconds),
-                            step.substeps + 1, step.halvings, flag="jump")
-                sol = step.solution
+        prev_d, prev_h = st.prev_d, st.prev_h
+        if not step.solution.converged and prev is not None and step.halvings > self.max_halvings:
+            step, jumped = self.jump_past_fold(step, v)
+            if jumped:
                 prev_d = prev_h = None
+        sol = step.solution
         if sol.converged and prev is not None and step.flag != "jump":
-            d = distance(prev, sol, self.c0)
-            h = (v - prev_v) if v is not None else 0.0
-            pred = prev_d * abs(h / prev_h) if prev_d is not None and prev_h else None
-            if d > self.jump_threshold and (pred is None or d > 3.0 * pred):
-                fold, lo, slo, hi, shi = self.locate_fold(prev_v, prev, v, sol)
-                if fold:
-                    self.record_fold(lo, slo, hi, shi)
-                    step.flag = "jump"
-            prev_d, prev_h = d, h
-        stopped_by = ""
+            prev_d, prev_h = self.jump_test(step, prev_v, prev, v, prev_d, prev_h)
+        stopped_by, fails = "", st.fails
         if sol.converged:
             fails = 0
-            neck = sol.neck_radius()
-            R0 = self.scene.dimensionless().R0
-            if self.neck_stop is not None and neck is not None and neck * R0 < self.neck_stop:
-                if prev is not None:   # land on the stop value itself
-                    vs, ss = self.refine_neck(prev_v, prev, v, sol, self.neck_stop / R0)
-                    step = Step(vs, self.scene_at(vs), replace(ss, seconds=sol.seconds + ss.seconds),
-                                flag=(step.flag + " stop").strip())
-                stopped_by = (f"neck radius below {self.neck_stop:g} nm "
-                              f"at {self.par} = {step.value:.6g}")
-            else:
+            step, stopped_by = self.neck_rule(step, prev_v, prev, v)
+            if not stopped_by:
                 prev_k, prev_v, prev = k, v, sol
         else:
             fails += 1
@@ -256,121 +207,66 @@ class Continuation:
                         fails=fails, stopped_by=stopped_by, done=bool(stopped_by) or last)
         return step, nxt
 
-    def restore(self, records: list) -> "LoopState":
+    def jump_past_fold(self, step: Step, v):
+        """The step could not be completed even in tiny sub-steps: the branch ends (a fold)
+        between the last reachable value and v. (the Step to record, whether it jumped)"""
+        reached = step.reached
+        other = self.jump(*reached, v)
+        if other is None:
+            return step, False
+        self.record_fold(reached[0], reached[1], v, other,
+                         note="continuation could not pass this value: the branch "
+                              "ends at a fold; the solver jumped to another branch")
+        return Step(v, self.scene_at(v), replace(other, seconds=step.solution.seconds + other.seconds),
+                    step.substeps + 1, step.halvings, flag="jump"), True
+
+    def jump_test(self, step: Step, prev_v, prev: Solution, v, prev_d, prev_h):
+        """A change much larger than the last step predicts is bisected for a fold (flagged
+        'jump'). Returns the (change, step size) that predict the next change."""
+        d = distance(prev, step.solution, self.c0)
+        h = (v - prev_v) if v is not None else 0.0
+        pred = prev_d * abs(h / prev_h) if prev_d is not None and prev_h else None
+        if d > self.jump_threshold and (pred is None or d > 3.0 * pred):
+            fold, lo, slo, hi, shi = self.locate_fold(prev_v, prev, v, step.solution)
+            if fold:
+                self.record_fold(lo, slo, hi, shi)
+                step.flag = "jump"
+        return d, h
+
+    def neck_rule(self, step: Step, prev_v, prev: Optional[Solution], v):
+        """The neck stop (scan.stop_when.neck_radius_below), landed on its threshold:
+        (the Step to record, why the scan stopped or "")."""
+        neck = step.solution.neck_radius()
+        if self.neck_stop is None or neck is None or neck * self.R0 >= self.neck_stop:
+            return step, ""
+        if prev is not None:   # land on the stop value itself
+            vs, ss = self.refine_neck(prev_v, prev, v, step.solution, self.neck_stop / self.R0)
+            step = Step(vs, self.scene_at(vs), replace(ss, seconds=step.solution.seconds + ss.seconds),
+                        flag=(step.flag + " stop").strip())
+        return step, f"neck radius below {self.neck_stop:g} nm at {self.par} = {step.value:.6g}"
+
+    def restore(self, records: list) -> LoopState:
         """The loop state after the last recorded step, and the steps so far.
 
         The warm start is the recorded Solution itself (every field, bit for bit), so
         the resumed run takes exactly the steps the uninterrupted one would have.
         """
-        for rec in records:
-            m = rec["meta"]
-            v = m["scan_value"]
-            self.steps.append(Step(v, self.scene_at(v) if v is not None else self.scene, rec["solution"],
-                                   m.get("substeps", 1), m.get("halvings", 0), m.get("flag", "")))
+        self.steps = self.restored_steps(records)
         st = LoopState(**records[-1]["state"])
         self._prev = None if st.prev_k is None else self.steps[st.prev_k].solution
-        self.folds = list(self.writer.folds)
         self.stopped_by = st.stopped_by
         return st
 
     def record_fold(self, lo, slo: Solution, hi, shi: Solution, note: str = ""):
-        R0 = self.scene.dimensionless().R0
-        e_unit = self.scene.dimensionless().energy_unit_pN_nm / self.scene.kbt
-        fold = {
-            "parameter": self.par,
-            "value_last_on_branch": lo, "value_first_after_jump": hi,
-            "tip_curvature_before_per_nm": slo.tip_curvature / R0,
-            "tip_curvature_after_per_nm": shi.tip_curvature / R0,
-            "tip_height_before_nm": slo.tip_height * R0, "tip_height_after_nm": shi.tip_height * R0,
-            "energy_total_before_kBT": slo.energies["total"] * e_unit,
-            "energy_total_after_kBT": shi.energies["total"] * e_unit,
-            "note": note or ("the branch followed by continuation ends at a fold between these values; "
-                             "the solver jumped to another branch"),
-        }
-        # kept aside until the step is recorded: an interrupted step leaves no trace
-        self._pending_folds.append(fold)
-
-    def emit(self, k: int, step: Step, state: "LoopState") -> None:
-        folds, self._pending_folds = self._pending_folds, []
-        self.folds.extend(folds)
-        self.steps.append(step)
-        self.stopped_by = state.stopped_by
-        if self.writer is not None:
-            for f in folds:
-                self.writer.folds.append(f)
-                self.writer.events.append(f"fold: {self.par} in [{f['value_last_on_branch']:.6g}, "
-                                          f"{f['value_first_after_jump']:.6g}]")
-            sol = step.solution
-            row = solution_row(step.scene, sol, k, step.value, step.flag)
-            prof = profile_arrays(step.scene, sol) if sol.converged else None
-            meta = {"step": k, "scan_value": step.value, "status": sol.status, "ipopt_status": sol.ipopt_status,
-                    "message": sol.message, "iterations": sol.iterations, "seconds": sol.seconds,
-                    "kkt_residual": sol.kkt_residual, "substeps": step.substeps, "halvings": step.halvings,
-                    "flag": step.flag}
-            self.writer.add(row, prof, meta, solution=sol, state=asdict(state))
-        if self.on_step is not None:
-            self.on_step(step)
-
-
-@dataclass
-class LoopState:
-    """Everything the scan loop carries from one step to the next (JSON-able).
-
-    The warm start itself is the Solution of step `prev_k`; `prev_d`/`prev_h` are the
-    last change and step size that predict the next change (the jump test).
-    """
-    next_k: int = 0
-    prev_k: Optional[int] = None
-    prev_v: Optional[float] = None
-    prev_d: Optional[float] = None
-    prev_h: Optional[float] = None
-    fails: int = 0
-    stopped_by: str = ""
-    done: bool = False
-
-
-class Interrupts:
-    """SIGINT/SIGTERM become a flag that the scan checks between solves.
-
-    CasADi catches a KeyboardInterrupt raised inside IPOPT's callbacks, warns and
-    lets IPOPT go on (the interrupted evaluation counts as failed, so the step may
-    even take a different path): Ctrl-C would often be lost. With a flag nothing is
-    raised inside IPOPT; the scan raises KeyboardInterrupt itself before the next
-    solve, between whole steps' records. A second signal exits at once (every file
-    is written by atomic rename, so that is safe too).
-    """
-
-    SIGNALS = ("SIGINT", "SIGTERM")
-
-    def __init__(self):
-        self.caught = None
-        self._old = {}
-
-    def __enter__(self):
-        self.caught = None
-        if threading.current_thread() is threading.main_thread():
-            for name in self.SIGNALS:
-                sig = getattr(signal, name)
-                try:
-                    self._old[sig] = signal.signal(sig, self._handler)
-                except (ValueError, OSError):   # not settable here: keep the default
-                    pass
-        return self
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        self._old = {}
-        return False
-
-    def _handler(self, signum, frame):
-        if self.caught is not None:       # the second one: stop now
-            signal.signal(signum, signal.SIG_DFL)
-            os.kill(os.getpid(), signum)
-            return
-        self.caught = signum
-        os.write(2, b"\ncasmem: stopping after the current solve (interrupt again to stop at once)\n")
-
-    def check(self):
-        if self.caught is not None:
-            raise KeyboardInterrupt(signal.Signals(self.caught).name)
+        R0, kbt, dim = self.R0, self.scene.kbt, self.scene.dimensionless()
+        e = lambda sol: float(energy.to_kBT(sol.energies["total"], dim, kbt))
+        self.add_fold(Fold(
+            parameter=self.par, kind="bracketed", value=lo,
+            tip_curvature_per_nm=slo.tip_curvature / R0, energy_total_kBT=e(slo),
+            value_last_on_branch=lo, value_first_after_jump=hi,
+            tip_curvature_before_per_nm=slo.tip_curvature / R0,
+            tip_curvature_after_per_nm=shi.tip_curvature / R0,
+            tip_height_before_nm=slo.tip_height * R0, tip_height_after_nm=shi.tip_height * R0,
+            energy_total_before_kBT=e(slo), energy_total_after_kBT=e(shi),
+            note=note or ("the branch followed by continuation ends at a fold between these values; "
+                          "the solver jumped to another branch")))

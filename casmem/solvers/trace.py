@@ -28,21 +28,25 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
 
-from ..solvers.continuation import Interrupts
+from .driver import Driver, Step
+from .scene_solver import SceneSolver
+from ..model import energy
+from ..model.loads import LOADS
+from ..model.scene import Scene
+from ..result import Fold
 from ..transcription.kkt import kkt_matrix
 from ..transcription.solution import Solution
-from ..io.rows import profile_arrays, solution_row
-from ..model.scene import Scene
-from ..solvers.scene_solver import SceneSolver
 
 FTOL = 1e-10        # |F| (units of 2 pi k0 / R0) that counts as a free equilibrium
 VREL_TOL = 1e-10    # relative change of v that ends the secant
+# the displacements the tracer holds (dead loads under displacement control, casmem.model.loads)
 CONTROLS = {"coat_pull": "coat mean height", "collar_pinch": "collar mean radius"}
+assert set(CONTROLS) <= set(LOADS)
 
 
 class Control:
@@ -106,38 +110,33 @@ class TracePoint:
         return self.solution.converged
 
 
-@dataclass
-class Tracer:
-    """Trace the free equilibria F(v, zc) = 0 from the free solution at scan.start."""
-    scene: Scene
-    writer: Optional[object] = None
-    progress: bool = True
-    points: list = field(default_factory=list)
-    folds: list = field(default_factory=list)
-    barriers: list = field(default_factory=list)
-    stopped_by: str = ""
-    dz_max: float = 0.05          # largest step of the held displacement (R0 units: 1 nm)
+class Tracer(Driver):
+    """Trace the free equilibria F(v, zc) = 0 from the free solution at scan.start
+    (scan.method: trace)."""
 
-    def __post_init__(self):
-        sc = self.scene
-        self.par = sc.get("scan.parameter")
+    method = "trace"
+    dz_max = 0.05          # largest step of the held displacement (R0 units: 1 nm)
+
+    def __init__(self, scene: Scene, writer=None, progress: bool = True, on_step=None):
+        super().__init__(scene, writer, progress, on_step)
+        sc = scene
         if self.par is None:
             raise ValueError("tracing needs scan.parameter")
         if sc.get("load.type") is not None:
             raise ValueError("tracing holds the coat height or the neck itself: use it without a load")
+        self.points: list = []
+        self.barriers: list = []
         self.controls = {k: Control(sc, k) for k in CONTROLS}
         self.free_solver = SceneSolver(sc)
         self.control = "coat_pull"
         self.direction = -1.0       # deeper bud: lower coat height, then a narrower collar
-        dim = sc.dimensionless()
-        self.R0, self.c0 = dim.R0, dim.c0
         self.v_start, self.v_stop = float(sc.get("scan.start")), float(sc.get("scan.stop"))
         self.forward = math.copysign(1.0, self.v_stop - self.v_start)
         self.dv_max = abs(self.v_stop - self.v_start) / max(sc.get("scan.steps") - 1, 1)
         self.neck_stop = sc.get("scan.stop_when.neck_radius_below")
         self.max_points = 20 * sc.get("scan.steps")
         self.solves = 0
-        self._interrupts = Interrupts()    # Ctrl-C is checked between solves (see Interrupts)
+        self.dz, self.dv, self.fails = 0.25 * self.dz_max, self.dv_max, 0
 
     # --- one equilibrium -----------------------------------------------------------
     @property
@@ -148,7 +147,7 @@ class Tracer:
         return self.controls[control or self.control].scene.with_value(self.par, v)
 
     def _solve(self, v, warm, zc, control=None) -> Solution:
-        self._interrupts.check()
+        self.check_interrupt()
         self.solves += 1
         c = self.controls[control or self.control]
         return c.solver.solve(self.at(v, c.kind), warm, load_target=zc)
@@ -258,8 +257,9 @@ class Tracer:
         k, _ = self.stiffness(v, zc, sol)
         self.points[-1] = replace(last, value=v, zc=zc, control=to, solution=sol, dF_dv=slope,
                                   stiffness=k if np.isfinite(k) else last.stiffness)
-        if self.writer is not None:
-            self.writer.events.append(f"trace: holding the {CONTROLS[to]} from {self.par} = {v:.8g}")
+        self.dz, self.fails = 0.25 * self.dz_max, 0
+        self.event(f"trace: holding the {CONTROLS[to]} from {self.par} = {v:.8g}")
+        self.amend_last(self.step_of(self.points[-1]), self.loop_state())   # the record holds what is used
         return True
 
     def want_switch(self) -> Optional[str]:
@@ -290,9 +290,12 @@ class Tracer:
 
     def go_free(self) -> None:
         self.control = "free"
+        self.event(f"trace: stable branch again; free continuation in {self.par} "
+                   f"from {self.points[-1].value:.8g}")
+
+    def event(self, text: str) -> None:
         if self.writer is not None:
-            self.writer.events.append(f"trace: stable branch again; free continuation in {self.par} "
-                                      f"from {self.points[-1].value:.8g}")
+            self.writer.events.append(text)
 
     def step_free(self, dv: float):
         """A natural-continuation step on a stable branch (None if it fails)."""
@@ -301,7 +304,7 @@ class Tracer:
         if last.control != "free":      # drop the control's multiplier row (the last block)
             warm = replace(warm, lam_g=warm.lam_g[:-1])
         v = last.value + self.forward * dv
-        self._interrupts.check()
+        self.check_interrupt()
         self.solves += 1
         sol = self.free_solver.solve(self.scene.with_value(self.par, v), warm)
         if not sol.converged:
@@ -310,85 +313,86 @@ class Tracer:
             return None
         return TracePoint(v, float("nan"), "free", sol, float("nan"), float("nan"), 1, sol.seconds)
 
-    def run(self):
-        with self._interrupts:
-            return self._run()
-
-    def _run(self):
-        p0 = self.first_point()
-        if p0 is None:
-            return self
-        self.emit(p0)
-        dz = 0.25 * self.dz_max
-        dz_min = 1e-6
-        bar = self._bar()
-        fails = 0
-        dv = self.dv_max
-        try:
-            while len(self.points) < self.max_points:
-                to = self.want_switch()
-                if to == "free":
-                    self.go_free()
-                elif to is not None and self.switch(to):
-                    dz = 0.25 * self.dz_max
-                if self.control == "free":
-                    pt = self.step_free(dv)
-                    if pt is None:
-                        dv *= 0.5
-                        if dv < 1e-6 * self.dv_max:
-                            self.stopped_by = (f"the stable branch cannot be followed beyond {self.par} = "
-                                               f"{self.points[-1].value:.8g} (a fold that no held "
-                                               f"displacement could pass?); try more mesh.intervals")
-                            break
-                        continue
-                    self.emit(pt)
-                    if bar is not None:
-                        bar.update(1)
-                    if self.stop_reached(pt):
-                        break
-                    dv = min(2 * dv, self.dv_max)
-                    continue
-                last = self.points[-1]
-                zc = last.zc + self.direction * dz
-                res = self.equilibrium(zc, self.predict(zc), last.solution, last.dF_dv)
-                ok = res is not None
-                if ok:
-                    v, sol, slope, nsol, secs = res
-                    # keep the curve resolved: limit the change in v and in H(0) per step
-                    if (abs(v - last.value) > self.dv_max or self.h0_jump(last.solution, sol)) and dz > 1e3 * dz_min:
-                        ok = False
-                if not ok:
-                    dz *= 0.5
-                    fails += 1
-                    if dz < dz_min:
-                        other = "collar_pinch" if self.control == "coat_pull" else None
-                        if other and self.switch(other):
-                            dz, fails = 0.25 * self.dz_max, 0
-                            continue
-                        if last.branch == "stable" and self.moving_forward():
-                            self.go_free()      # a stable branch needs no control
-                            continue
-                        self.stopped_by = (f"the traced branch cannot be continued beyond {self.par} = "
-                                           f"{last.value:.8g} ({CONTROLS[self.control]} "
-                                           f"{last.zc * self.R0:.6g} nm); try more mesh.intervals")
-                        break
-                    continue
-                pt = self.make_point(v, zc, sol, slope, nsol, secs)
-                self.emit(pt)
-                if bar is not None:
-                    bar.update(1)
-                    bar.set_postfix_str(f"{self.par}={v:.6g} {pt.branch}")
-                self.check_fold()
-                if self.stop_reached(pt):
+    def walk(self, state: Optional[dict]) -> None:
+        if state is None:
+            p0 = self.first_point()
+            if p0 is None:
+                return
+            self.emit_point(p0)
+        elif state.get("done"):
+            return
+        self.start_progress(None, len(self.points), unit="pt")
+        while len(self.points) < self.max_points:
+            to = self.want_switch()
+            if to == "free":
+                self.go_free()
+            elif to is not None:
+                self.switch(to)
+            pt = self.step_free_point() if self.control == "free" else self.step_held_point()
+            if pt is None:
+                if self.stopped_by:
                     break
-                if nsol <= 4 and fails == 0:
-                    dz = min(1.5 * dz, self.dz_max)
-                fails = 0
-            else:
-                self.stopped_by = f"{self.max_points} traced points (raise scan.steps)"
-        finally:
-            if bar is not None:
-                bar.close()
+                continue
+            if self.control != "free":
+                self.check_fold(pt)
+            self.emit_point(pt)
+            self.bar.update(f"{self.par}={pt.value:.6g} {pt.branch}")
+            if self.stopped_by:
+                break
+        else:
+            self.stopped_by = f"{self.max_points} traced points (raise scan.steps)"
+        self.finish()
+
+    def step_free_point(self) -> Optional[TracePoint]:
+        """A free continuation step (dv halved on failure); None if it failed."""
+        pt = self.step_free(self.dv)
+        if pt is None:
+            self.dv *= 0.5
+            if self.dv < 1e-6 * self.dv_max:
+                self.stopped_by = (f"the stable branch cannot be followed beyond {self.par} = "
+                                   f"{self.points[-1].value:.8g} (a fold that no held "
+                                   f"displacement could pass?); try more mesh.intervals")
+            return None
+        self.stop_reached(pt)
+        self.dv = min(2 * self.dv, self.dv_max)
+        return pt
+
+    def step_held_point(self) -> Optional[TracePoint]:
+        """The next free equilibrium at a held displacement dz further on; None if the step
+        failed (dz halved; at its floor: switch the control, go free, or stop)."""
+        dz_min = 1e-6
+        last = self.points[-1]
+        zc = last.zc + self.direction * self.dz
+        res = self.equilibrium(zc, self.predict(zc), last.solution, last.dF_dv)
+        ok = res is not None
+        if ok:
+            v, sol, slope, nsol, secs = res
+            # keep the curve resolved: limit the change in v and in H(0) per step
+            if (abs(v - last.value) > self.dv_max or self.h0_jump(last.solution, sol)) and self.dz > 1e3 * dz_min:
+                ok = False
+        if not ok:
+            self.dz *= 0.5
+            self.fails += 1
+            if self.dz < dz_min:
+                other = "collar_pinch" if self.control == "coat_pull" else None
+                if other and self.switch(other):
+                    return None
+                if last.branch == "stable" and self.moving_forward():
+                    self.go_free()      # a stable branch needs no control
+                    return None
+                self.stopped_by = (f"the traced branch cannot be continued beyond {self.par} = "
+                                   f"{last.value:.8g} ({CONTROLS[self.control]} "
+                                   f"{last.zc * self.R0:.6g} nm); try more mesh.intervals")
+            return None
+        pt = self.make_point(v, zc, sol, slope, nsol, secs)
+        self.stop_reached(pt)
+        if nsol <= 4 and self.fails == 0:
+            self.dz = min(1.5 * self.dz, self.dz_max)
+        self.fails = 0
+        return pt
+
+    def finish(self) -> None:
+        """The barrier table and the branch labels, once the curve is traced."""
         self.barriers = self.energy_barriers()
         if self.writer is not None:
             self.writer.meta["barriers"] = self.barriers
@@ -396,11 +400,6 @@ class Tracer:
             self.writer.meta["branch"] = ("stable / unstable: sign of d^2E*/dZ^2 at fixed " + self.par +
                                           ", Z the held displacement (coat mean height or collar "
                                           "mean radius); unknown: the stiffness solves failed")
-        return self
-
-    @property
-    def steps(self):      # the CLI's view
-        return self.points
 
     def stop_reached(self, pt: TracePoint) -> bool:
         # the unstable branch runs back past scan.start: only the far end (or a sign
@@ -415,21 +414,19 @@ class Tracer:
         return False
 
     # --- folds -------------------------------------------------------------------------
-    def check_fold(self):
-        """v turns between the last three points (same control): refine the turning point."""
-        if len(self.points) < 3:
+    def check_fold(self, pt: TracePoint) -> None:
+        """v turns between the last two points and `pt` (same control): refine the turning
+        point. The fold is recorded with `pt`, so an interrupted run cannot lose it."""
+        if len(self.points) < 2:
             return
-        a, b, c = self.points[-3:]
+        a, b, c = self.points[-2], self.points[-1], pt
         if (b.value - a.value) * (c.value - b.value) >= 0:
             return
         if "free" in (a.control, b.control, c.control):
             return
-        self.folds.append(self.refine_fold(a, b, c))
-        if self.writer is not None:
-            self.writer.folds.append(self.folds[-1])
-            self.writer.events.append(f"fold: {self.par} = {self.folds[-1]['value']:.8g}")
+        self.add_fold(self.refine_fold(a, b, c))
 
-    def refine_fold(self, a: TracePoint, b: TracePoint, c: TracePoint, xtol: float = 1e-7) -> dict:
+    def refine_fold(self, a: TracePoint, b: TracePoint, c: TracePoint, xtol: float = 1e-7) -> Fold:
         """Extremum of v(zc) on [a.zc, c.zc] by successive parabolic interpolation.
 
         zc is the displacement of the control now in use (every point knows both), so a
@@ -461,24 +458,21 @@ class Tracer:
         zs = z[1] - cf[1] / (2 * cf[0])
         top = min(pts, key=lambda p: abs(p.zc - zs))
         sol = top.solution
-        dim = self.scene.dimensionless()
-        e_kbt = dim.energy_unit_pN_nm / self.scene.kbt
+        dim, kbt = self.scene.dimensionless(), self.scene.kbt
 
         def at_fold(f):     # a quantity of the solutions, interpolated to the fold (quadratic in zc)
             return float(np.polyval(np.polyfit(z - z[1], [f(p.solution) for p in pts], 2), zs - z[1]))
-        return {
-            "parameter": self.par, "kind": "traced",
-            "turn": "maximum" if cf[0] < 0 else "minimum",
-            "value": float(np.polyval(cf, zs - z[1])),
-            "held": CONTROLS[self.control], "held_displacement_nm": float(zs * self.R0),
-            "tip_curvature_per_nm": at_fold(lambda s: s.tip_curvature) / self.R0,
-            "tip_height_nm": at_fold(lambda s: s.tip_height) * self.R0,
-            "neck_radius_nm": None if sol.neck_radius() is None else sol.neck_radius() * self.R0,
-            "energy_total_kBT": at_fold(lambda s: s.energies["total"]) * e_kbt,
-            "energy_bending_H2_kBT": at_fold(lambda s: s.energies["bending_H2"]) * e_kbt,
-            "value_nearest_solution": top.value,
-            "note": "turning point of the traced equilibrium curve; the stability changes here",
-        }
+        return Fold(
+            parameter=self.par, kind="traced", turn="maximum" if cf[0] < 0 else "minimum",
+            value=float(np.polyval(cf, zs - z[1])),
+            held=CONTROLS[self.control], held_displacement_nm=float(zs * self.R0),
+            tip_curvature_per_nm=at_fold(lambda s: s.tip_curvature) / self.R0,
+            tip_height_nm=at_fold(lambda s: s.tip_height) * self.R0,
+            neck_radius_nm=None if sol.neck_radius() is None else sol.neck_radius() * self.R0,
+            energy_total_kBT=float(energy.to_kBT(at_fold(lambda s: s.energies["total"]), dim, kbt)),
+            energy_bending_H2_kBT=float(energy.to_kBT(at_fold(lambda s: s.energies["bending_H2"]), dim, kbt)),
+            value_nearest_solution=top.value,
+            note="turning point of the traced equilibrium curve; the stability changes here")
 
     # --- energy barrier ----------------------------------------------------------------
     def segments(self):
@@ -519,8 +513,7 @@ class Tracer:
         hi = min(max(p.value for p in s) for s in segs[:3])
         if not lo < hi:
             return []
-        dim = self.scene.dimensionless()
-        e_kbt = dim.energy_unit_pN_nm / self.scene.kbt
+        dim, kbt = self.scene.dimensionless(), self.scene.kbt
         out = []
         for v in np.linspace(lo, hi, n + 2)[1:-1]:
             row = {"parameter": self.par, "value": float(v)}
@@ -528,7 +521,7 @@ class Tracer:
                 vs = np.array([p.value for p in seg])
                 order = np.argsort(vs)
                 for key in ("total", "bending_H2"):
-                    e = np.array([p.solution.energies[key] for p in seg]) * e_kbt
+                    e = energy.to_kBT(np.array([p.solution.energies[key] for p in seg]), dim, kbt)
                     row[f"{name}_{key}_kBT"] = float(np.interp(v, vs[order], e[order]))
                 h = np.array([p.solution.tip_curvature for p in seg]) / self.R0
                 row[f"{name}_tip_curvature_per_nm"] = float(np.interp(v, vs[order], h[order]))
@@ -537,32 +530,36 @@ class Tracer:
             out.append(row)
         return out
 
-    # --- output ---------------------------------------------------------------------------
-    def _bar(self):
-        if not self.progress:
-            return None
-        try:
-            from tqdm import tqdm
-            return tqdm(delay=2.0, disable=None, unit="pt", dynamic_ncols=True,
-                        desc=("trace " + self.scene.get("name"))[:30])
-        except ImportError:
-            return None
+    # --- records ----------------------------------------------------------------------------
+    def loop_state(self) -> dict:
+        """What the walk carries from one point to the next (JSON-able): with the points
+        themselves (their step records) it is all a resumed trace needs."""
+        return {"control": self.control, "direction": self.direction, "dz": self.dz, "dv": self.dv,
+                "fails": self.fails, "solves": self.solves, "stopped_by": self.stopped_by,
+                "done": bool(self.stopped_by)}
 
-    def emit(self, pt: TracePoint) -> None:
-        self.points.append(pt)
-        if self.writer is None:
-            return
-        k = len(self.points) - 1
-        sc = self.scene.with_value(self.par, pt.value)
+    def step_of(self, pt: TracePoint) -> Step:
         sol = replace(pt.solution, seconds=pt.seconds)
-        row = solution_row(sc, sol, k, pt.value)
-        row["branch"] = pt.branch
         held = CONTROLS.get(pt.control, "nothing (free continuation)")
-        row["flag"] = "held: " + held
-        meta = {"step": k, "scan_value": pt.value, "status": sol.status, "ipopt_status": sol.ipopt_status,
-                "message": sol.message, "iterations": sol.iterations, "seconds": pt.seconds,
-                "kkt_residual": sol.kkt_residual, "solves": pt.solves, "held": held,
-                "held_displacement_nm": pt.zc * self.R0, "stiffness": pt.stiffness, "branch": pt.branch}
-        ck = {"w": sol.w, "lam_g": sol.lam_g, "lam_x": sol.lam_x, "alpha_nodes": sol.alpha_nodes,
-              "scan_value": pt.value, "held_displacement": pt.zc}
-        self.writer.add(row, profile_arrays(sc, sol), meta, ck)
+        meta = {"solves": pt.solves, "held": held, "control": pt.control, "held_displacement_nm": pt.zc * self.R0,
+                "zc": pt.zc, "stiffness": pt.stiffness, "dF_dv": pt.dF_dv, "branch": pt.branch,
+                "displacements": list(pt.displacements)}
+        return Step(pt.value, self.scene.with_value(self.par, pt.value), sol, flag="held: " + held,
+                    branch=pt.branch, meta=meta)
+
+    def emit_point(self, pt: TracePoint) -> None:
+        self.points.append(pt)
+        self.emit(self.step_of(pt), self.loop_state())
+
+    def restore(self, records: list) -> dict:
+        """The points and the walk's state from the step records (each point's Solution bit
+        for bit), so a resumed trace takes the same steps as an uninterrupted one."""
+        self.steps = self.restored_steps(records)
+        for rec, step in zip(records, self.steps):
+            m = rec["meta"]
+            self.points.append(TracePoint(step.value, m["zc"], m["control"], step.solution, m["stiffness"],
+                                          m["dF_dv"], m["solves"], m["seconds"], tuple(m["displacements"])))
+        st = records[-1]["state"]
+        self.control, self.direction, self.dz, self.dv = st["control"], st["direction"], st["dz"], st["dv"]
+        self.fails, self.solves, self.stopped_by = st["fails"], st["solves"], st["stopped_by"]
+        return st

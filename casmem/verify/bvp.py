@@ -85,7 +85,7 @@ from ..model import energy
 from ..model.physics import Dimensionless, coat_switch, coat_switch_derivative
 
 __all__ = ["BVPResult", "solve_shape_bvp", "first_integral_residual", "guess_from_linear",
-           "shape_rhs", "pole_series"]
+           "guess_from_solution", "shape_rhs", "pole_series"]
 
 
 # ----------------------------------------------------------------------------- coat data
@@ -248,6 +248,16 @@ def guess_from_linear(dim: Dimensionless, lin=None, n: int = 600) -> dict:
     h = M / dim.k(alpha) + dim.c(alpha)
     return dict(alpha=alpha, x=r.copy(), y=lin.z(r), psi=np.arctan(lin.dz(r)), h=h,
                 lam=np.full_like(r, dim.lam0))
+
+
+def guess_from_solution(sol) -> dict:
+    """A solve_bvp guess from an NLP Solution (alpha strictly increasing; the tension field,
+    known at the material nodes, interpolated to the collocation points)."""
+    keep = np.concatenate([[True], np.diff(sol.alpha) > 0])
+    a = sol.alpha[keep]
+    return dict(alpha=a, x=sol.x[keep], y=sol.y[keep], psi=sol.psi[keep], h=sol.h[keep],
+                lam=np.interp(a, sol.alpha_nodes[1:], sol.tension))
+
 
 
 def gauss_integral(sol, s_nodes, f, npts=5):

@@ -26,8 +26,9 @@ from typing import Optional
 
 import numpy as np
 
-from ..verify.report import CheckError, out_paths, provenance, write_report
-from ..verify.meridian import (EXTERNAL_COLUMNS, EXTERNAL_THRESHOLDS, METHOD, external_check, format_external,
+from .bvp import guess_from_solution
+from .report import CheckError, out_paths, provenance, write_report
+from .meridian import (EXTERNAL_COLUMNS, EXTERNAL_THRESHOLDS, METHOD, external_check, format_external,
                        read_meridian_csv)
 
 BVP_TOL = 1e-8
@@ -202,15 +203,6 @@ def solution_at(scene, at=None):
 
 
 # ============================================================================ NLP vs BVP
-def bvp_guess(sol) -> dict:
-    """A solve_bvp guess from an NLP Solution (alpha strictly increasing; the tension field,
-    known at the material nodes, interpolated to the collocation points)."""
-    keep = np.concatenate([[True], np.diff(sol.alpha) > 0])
-    a = sol.alpha[keep]
-    return dict(alpha=a, x=sol.x[keep], y=sol.y[keep], psi=sol.psi[keep], h=sol.h[keep],
-                lam=np.interp(a, sol.alpha_nodes[1:], sol.tension))
-
-
 def first_integral_terms(alpha, x, psi, h, lam, dim):
     """(F, scale): the vertical force balance F of casmem.bvp.first_integral_residual and the
     force scale, max over the meridian of |x sin psi (lam + k (h - c)^2)|
@@ -276,7 +268,7 @@ def check_item(item: Item, edge="natural", tol=BVP_TOL, max_nodes=BVP_MAX_NODES)
         return row
     dim = scene.dimensionless()
     R0, ten = dim.R0, dim.tension_unit_pN_per_nm
-    guess = bvp_guess(sol)
+    guess = guess_from_solution(sol)
     F, scale = first_integral_terms(guess["alpha"], guess["x"], guess["psi"], guess["h"], guess["lam"], dim)
     away = np.abs(guess["alpha"] - dim.alpha0) > FI_AWAY / dim.gamma
     h_edge = sol.h[-1]
@@ -364,24 +356,48 @@ def format_row(row, header=False) -> str:
     return " ".join(cells)
 
 
-# ============================================================================ the command
-def main_check(args) -> int:
-    """`casmem check`; returns the exit code (0 all consistent, 1 something far off, 2 bad input)."""
-    import sys
-    try:
-        return _main(args)
-    except CheckError as exc:
-        print(f"casmem check: error: {exc}", file=sys.stderr)
-        return 2
+# ============================================================================ the check
+@dataclass(frozen=True)
+class CheckReport:
+    """What `casmem check` found: one row per solution (RUN_COLUMNS or EXTERNAL_COLUMNS).
+
+    status: consistent (nothing far off), far off, or unchecked (nothing could be compared);
+    exit_code: 0, 1, 1 as the CLI returns them (2 is bad input: CheckError).
+    """
+    status: str
+    message: str
+    rows: list
+    csv_path: Optional[Path]
+    json_path: Optional[Path]
+
+    @property
+    def success(self) -> bool:
+        return self.status == "consistent"
+
+    @property
+    def exit_code(self) -> int:
+        return 0 if self.success else 1
 
 
-def _main(args) -> int:
-    """Validate the arguments, then the NLP-versus-BVP check (or _main_external)."""
-    from ..model.scene import scene_from_config
+def _counts_message(rows) -> tuple:
+    n_ok = sum(r["verdict"] == "consistent" for r in rows)
+    n_far = sum(r["verdict"] == "far off" for r in rows)
+    n_un = sum(r["verdict"] == "unchecked" for r in rows)
+    n_nj = sum(r["verdict"] == "" for r in rows)
+    msg = (f"{n_ok} consistent, {n_far} far off, {n_un} unchecked"
+           + (f", {n_nj} not judged (paper edge)" if n_nj else "") + f" (of {len(rows)})")
+    return ("far off" if n_far else "consistent"), msg
+
+
+def check_target(target, steps=None, every=None, edge="natural", overrides=None, out=None,
+                 tol=BVP_TOL, max_nodes=BVP_MAX_NODES, log=None) -> CheckReport:
+    """The NLP-versus-BVP check of a run directory's steps or a config's scan (solved here).
+    `steps`: a list of step numbers; `log`: receives progress lines (default: none)."""
+    from ..model.scene import Scene
     from ..model import config as cfgmod
-    target = Path(args.target)
-    steps = parse_steps(args.steps)
-    if steps is not None and args.every is not None:
+    say = log or (lambda *a: None)
+    target = Path(target)
+    if steps is not None and every is not None:
         raise CheckError("give --steps or --every, not both")
     if not target.exists():
         raise CheckError(f"{target}: no such run directory or config file")
@@ -389,60 +405,53 @@ def _main(args) -> int:
     if target.is_dir() and not run:
         raise CheckError(f"{target}: a directory without run.json or checkpoints/; pass a run directory "
                          f"written by `casmem run` or a config file")
-    if run and args.set:
+    if run and overrides:
         raise CheckError("--set applies to a config; a run directory is checked with its own config")
-    if args.external:
-        return _main_external(args, target, run, steps)
-    if args.at is not None:
-        raise CheckError("--at only goes with --external (it picks the scan value to compare with)")
-    say = (lambda *a: None) if getattr(args, "quiet", False) else (lambda *a: print(*a, flush=True))
-    tol, max_nodes = args.bvp_tol, args.bvp_max_nodes
     if run:
         meta, base, ckpts = load_run(target)
-        pick = select_steps(list(ckpts), steps, args.every)
+        pick = select_steps(list(ckpts), steps, every)
         config, default_dir = meta.get("config"), target
         items = (rebuild(base, ckpts[k]) for k in pick)
         say(f"checking {len(pick)} of {len(ckpts)} steps of {target} against the shape equations "
-            f"(solve_bvp tol {tol:g}, edge {args.edge})")
+            f"(solve_bvp tol {tol:g}, edge {edge})")
     else:
-        scene = scene_from_config(target, args.set)
+        scene = Scene(cfgmod.load(target, overrides))
         config = scene.cfg
         d = scene.get("output.dir")
         default_dir = Path(d) if d else Path("results") / cfgmod.slug(scene.get("name"))
         say(f"solving {target} ...")
-        items = items_from_config(scene, steps, args.every)
-        say(f"checking {len(items)} solutions against the shape equations (solve_bvp tol {tol:g}, edge {args.edge})")
+        items = items_from_config(scene, steps, every)
+        say(f"checking {len(items)} solutions against the shape equations (solve_bvp tol {tol:g}, edge {edge})")
+    csv_p, json_p = out_paths(out, default_dir)
     say(format_row({}, header=True))
     rows = []
     for item in items:
-        row = check_item(item, args.edge, tol, max_nodes)
+        row = check_item(item, edge, tol, max_nodes)
         rows.append(row)
         say(format_row(row))
     for row in rows:
         if row["message"]:
             say(f"  step {row['step']}: {row['message']}")
-    csv_p, json_p = out_paths(args.out, default_dir)
     write_report(rows, RUN_COLUMNS, provenance(
-        kind="nlp_vs_bvp", target=str(target), config=config, edge=args.edge,
+        kind="nlp_vs_bvp", target=str(target), config=config, edge=edge,
         bvp={"tol": tol, "max_nodes": max_nodes}, thresholds=BVP_THRESHOLDS,
-        first_integral="max |F| / force scale (casmem.bvp.first_integral_residual on the NLP's arrays, "
-                       "L by finite differences; scale: max of the sum of |terms| other than L cos psi); "
+        first_integral="max |F| / force scale (casmem.verify.bvp.first_integral_residual on the NLP's "
+                       "arrays, L by finite differences; scale: max of the sum of |terms| other than L cos psi); "
                        f"'away': |alpha - alpha0| > {FI_AWAY:g}/gamma"), csv_p, json_p)
-    n_ok = sum(r["verdict"] == "consistent" for r in rows)
-    n_far = sum(r["verdict"] == "far off" for r in rows)
-    n_un = sum(r["verdict"] == "unchecked" for r in rows)
-    n_nj = sum(r["verdict"] == "" for r in rows)
-    print(f"{n_ok} consistent, {n_far} far off, {n_un} unchecked"
-          + (f", {n_nj} not judged (paper edge)" if n_nj else "") + f" (of {len(rows)}) -> {csv_p}")
-    return 1 if n_far else 0
+    status, msg = _counts_message(rows)
+    return CheckReport(status, msg, rows, csv_p, json_p)
 
 
-def _main_external(args, target: Path, run: bool, steps: Optional[list]) -> int:
-    """`casmem check TARGET --external CSV`: the meridian against casmem's solution of TARGET."""
-    from ..model.scene import scene_from_config
-    ext = Path(args.external)
-    data = read_meridian_csv(ext)             # bad CSV: exit 2 before any solve
-    if run:
+def check_external(target, external, steps=None, at=None, noise=None, overrides=None, out=None) -> CheckReport:
+    """An external meridian (CSV of r, z in nm) against casmem's solution of TARGET (a run
+    directory, with one step, or a config, at scan value `at`)."""
+    from ..model.scene import Scene
+    from ..model import config as cfgmod
+    target, ext = Path(target), Path(external)
+    data = read_meridian_csv(ext)             # bad CSV: CheckError before any solve
+    if is_run_dir(target) and overrides:
+        raise CheckError("--set applies to a config; a run directory is checked with its own config")
+    if is_run_dir(target):
         meta, base, ckpts = load_run(target)
         pick = steps or [max(ckpts)]
         if len(pick) != 1 or pick[0] not in ckpts:
@@ -451,8 +460,9 @@ def _main_external(args, target: Path, run: bool, steps: Optional[list]) -> int:
         item = rebuild(base, ckpts[pick[0]])
         scene, sol, msg, config = item.scene, item.solution, item.note, meta.get("config")
     else:
-        scene = scene_from_config(target, args.set)
-        at = args.at
+        if not target.exists():
+            raise CheckError(f"{target}: no such run directory or config file")
+        scene = Scene(cfgmod.load(target, overrides))
         if at is not None and scene.get("scan.parameter") is None:
             raise CheckError("--at picks a value of the config's scan, and this config has none "
                              "(set the value itself with --set KEY=VALUE)")
@@ -460,11 +470,10 @@ def _main_external(args, target: Path, run: bool, steps: Optional[list]) -> int:
         config = scene.cfg
         if at is not None and scene.get("scan.parameter") is not None:
             scene = scene.with_value(scene.get("scan.parameter"), at)
-    row = external_check(ext, scene, sol, msg, noise=args.noise, data=data)
-    csv_p, json_p = out_paths(args.out, ext.parent, ext.stem + ".check")
+    row = external_check(ext, scene, sol, msg, noise=noise, data=data)
+    csv_p, json_p = out_paths(out, ext.parent, ext.stem + ".check")
     write_report([row], EXTERNAL_COLUMNS, provenance(
-        kind="external", target=str(target), external=str(ext), at=args.at, config=config,
+        kind="external", target=str(target), external=str(ext), at=at, config=config,
         thresholds=EXTERNAL_THRESHOLDS, method=METHOD), csv_p, json_p)
-    print(format_external(row))
-    print(f"-> {csv_p}")
-    return 0 if row["verdict"] == "consistent" else 1
+    status = row["verdict"] if row["verdict"] in ("consistent", "far off") else "unchecked"
+    return CheckReport(status, format_external(row), [row], csv_p, json_p)

@@ -1,0 +1,153 @@
+"""The public Python API: one scene, a scan, a check, a sweep.
+
+    import casmem
+    eq = casmem.solve("configs/coat-growth-low-tension.yaml", set={"coat.area": 10000})
+    eq.tip_curvature_per_nm, eq.energy_kBT["total"], eq.r_nm, eq.z_nm
+    run = casmem.scan("configs/snapthrough-trace.yaml")          # in memory; out=DIR writes a run
+    run.rows, run.equilibria, run.folds
+
+`config` is a YAML path or a dict with the YAML's keys; `set` a dict of dotted keys. Bad input
+raises casmem.ConfigError (a ValueError) naming the key and what is allowed; a failed solve is
+a result with success False and a message, never an exception.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Optional
+
+from .model import config as cfgmod
+from .model.scene import Scene
+from .result import Equilibrium, Fold, Run
+
+ConfigError = cfgmod.ConfigError
+
+
+def scene(config, set: Optional[dict] = None) -> Scene:
+    """The validated physical scene of a config (raises ConfigError before any solve)."""
+    return Scene(cfgmod.load(config, set))
+
+
+def output_dir(cfg: dict, out=None) -> Path:
+    """--out, else output.dir, else results/<slug of the name>."""
+    if out:
+        return Path(out)
+    d = cfg["output"]["dir"]
+    return Path(d) if d else Path("results") / cfgmod.slug(cfg["name"])
+
+
+def solve(config, set: Optional[dict] = None) -> Equilibrium:
+    """One equilibrium: at the scan's first value if the config scans, else at its values."""
+    from .solvers.scene_solver import SceneSolver
+    sc = scene(config, set)
+    par = sc.get("scan.parameter")
+    value = None
+    if par is not None:
+        value = float(sc.get("scan.start"))
+        sc = sc.with_value(par, value)
+    sol = SceneSolver(sc).solve(sc)
+    return Equilibrium.from_solution(sc, sol, 0, value)
+
+
+def scan(config, set: Optional[dict] = None, out=None, *, resume: bool = False, progress: bool = False,
+         plots: bool = False, notice=None) -> Run:
+    """The config's scan by its scan.method (continuation or trace).
+
+    out=None works in memory; out=DIR (or True: the config's output.dir) writes the usual run
+    directory (summary.csv, profiles.npz, run.json, step records; plots if `plots`), and
+    resume=True continues the run found there (`notice` receives what resume found). Ctrl-C
+    ends the scan after the current solve with status "interrupted"; every finished step is kept.
+    """
+    from .solvers import driver_class
+    sc = scene(config, set)
+    writer = None
+    if out is not None:
+        from .io.rundir import RunWriter
+        out = output_dir(sc.cfg, None if out is True else out)
+        writer = RunWriter(out, sc, sc.structure(), resume=resume)
+        if writer.notice and notice is not None:
+            notice(writer.notice)
+        if writer.already_finished:
+            return _finished_run(sc, writer, out)
+    drv = driver_class(sc.get("scan.method"))(sc, writer=writer, progress=progress)
+    t0 = time.perf_counter()
+    status = "finished"
+    try:
+        drv.run()
+    except KeyboardInterrupt:
+        status = "interrupted"
+    if status == "finished" and drv.stopped_by:
+        status = "stopped"
+    if drv.steps and not any(s.solution.converged for s in drv.steps):
+        status = "no solution"
+    if writer is not None:
+        if drv.stopped_by:
+            writer.events.append(f"stopped: {drv.stopped_by}")
+        writer.flush(final=True, status="interrupted" if status == "interrupted" else "finished")
+    wall = time.perf_counter() - t0
+    made = []
+    if writer is not None and plots:
+        from .io.plots import plot_run
+        made = plot_run(out)
+    return _run(sc, drv, writer, out, status, wall, made)
+
+
+def _run(sc, drv, writer, out, status, wall, plots) -> Run:
+    from .io.rows import solution_row
+    steps = drv.steps
+    if writer is not None:
+        rows = list(writer.rows)
+    else:
+        rows = []
+        for k, st in enumerate(steps):
+            row = solution_row(st.scene, st.solution, k, st.value, st.flag)
+            if st.branch is not None:
+                row["branch"] = st.branch
+            rows.append(row)
+    eqs = [Equilibrium.from_solution(st.scene, st.solution, k, st.value, st.flag, st.branch)
+           for k, st in enumerate(steps)]
+    n_ok = sum(e.success for e in eqs)
+    message = f"{n_ok}/{len(eqs)} solutions converged" + (f"; stopped: {drv.stopped_by}" if drv.stopped_by else "")
+    from .result import SUCCESS
+    return Run(success=SUCCESS[status], status=status, message=message, rows=rows, equilibria=eqs,
+               folds=list(drv.folds), stopped_by=drv.stopped_by, config=sc.cfg, out=out, wall_seconds=wall,
+               events=list(writer.events) if writer is not None else [],
+               barriers=list(getattr(drv, "barriers", [])), plots=list(plots))
+
+
+def _finished_run(sc, writer, out) -> Run:
+    """A resumed run that had already finished: its records as a Run (nothing is solved)."""
+    eqs = []
+    for k, rec in enumerate(writer.records):
+        v = rec["meta"]["scan_value"]
+        s = sc if v is None else sc.with_value(sc.get("scan.parameter"), v)
+        eqs.append(Equilibrium.from_solution(s, rec["solution"], k, v, rec["meta"].get("flag", ""),
+                                             rec["row"].get("branch") or None))
+    stopped = next((e[len("stopped: "):] for e in writer.events if e.startswith("stopped: ")), "")
+    return Run(success=True, status="finished", message="already finished (resumed: nothing to do)",
+               rows=list(writer.rows), equilibria=eqs, folds=[Fold.from_dict(f) for f in writer.folds],
+               stopped_by=stopped, config=sc.cfg, out=out, events=list(writer.events),
+               barriers=list(writer.meta.get("barriers") or []))
+
+
+def sweep(config, set: Optional[dict] = None, out=None, *, workers: Optional[int] = None,
+          backend: Optional[str] = "config", retry_failed: bool = False, plots: bool = True, log=None):
+    """The config's scan on its (tension, C0) grid, in parallel (casmem.sweeps.runner.SweepResult).
+
+    Each case is written to OUT/cases/<tension>_<c0>/ (default OUT: output.dir or
+    results/<name>); finished cases are skipped on a restart. `log` receives one line per case
+    (default: print).
+    """
+    from .sweeps.runner import run_sweep
+    cfg = cfgmod.load(config, set)
+    return run_sweep(cfg, output_dir(cfg, out), workers=workers, backend=backend,
+                     retry_failed=retry_failed, plots=plots, log=log)
+
+
+def check(target, *, steps=None, every: Optional[int] = None, edge: str = "natural",
+          set: Optional[dict] = None, out=None, tol: float = 1e-8, max_nodes: int = 50000, log=None):
+    """casmem's solutions against the shape equations (solve_bvp): a run directory's steps, or
+    a config solved here. Returns casmem.verify.check.CheckReport (rows, counts, exit_code)."""
+    from .verify.check import check_target
+    return check_target(target, steps=steps, every=every, edge=edge, overrides=set, out=out,
+                        tol=tol, max_nodes=max_nodes, log=log)

@@ -1,0 +1,41 @@
+"""Command line: casmem run | sweep | check | config (thin wrappers over casmem.api)."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..model import config as cfgmod
+
+
+def overrides(pairs) -> dict:
+    """--set key=value ... as a dict of dotted keys (values parsed as YAML)."""
+    return dict(cfgmod.parse_override(t) for t in pairs or [])
+
+
+def parser() -> argparse.ArgumentParser:
+    from . import check, run, sweep
+    ap = argparse.ArgumentParser(prog="casmem", description="Equilibrium shapes of coated membrane buds "
+                                 "by energy minimization (CasADi + IPOPT).")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    run.add_parser(sub)
+    sweep.add_parser(sub)
+    check.add_parser(sub)
+    c = sub.add_parser("config", help="print the commented default config")
+    c.set_defaults(func=lambda args: sys.stdout.write(cfgmod.default_yaml()) and 0)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except cfgmod.ConfigError as exc:
+        print(f"casmem: config error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:   # before or after the scan loop (which handles its own)
+        print("\ncasmem: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

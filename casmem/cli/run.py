@@ -1,0 +1,53 @@
+"""`casmem run CONFIG`: a scene and its scan, into a run directory (casmem.api.scan)."""
+from __future__ import annotations
+
+import sys
+
+
+def add_parser(sub) -> None:
+    r = sub.add_parser("run", help="solve a scene (and its scan) from a YAML config")
+    r.add_argument("config")
+    r.add_argument("--out", help="output directory (default: output.dir or results/<name>)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key, e.g. --set membrane.tension=0.2 (repeatable)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--no-plots", action="store_true", help="skip the plots")
+    r.add_argument("--resume", action="store_true",
+                   help="continue the run in the output directory from its last finished step "
+                        "(same config and --set options; a finished run is left as it is)")
+    r.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from .. import api
+    from . import overrides
+    sc = api.scene(args.config, overrides(args.set))         # ConfigError before any solve
+    out = api.output_dir(sc.cfg, args.out)
+    res = api.scan(sc.cfg, out=out, resume=args.resume, progress=not args.quiet, plots=not args.no_plots,
+                   notice=lambda s: print(s, file=sys.stderr))
+    name = sc.get("name")
+    if res.message.startswith("already finished"):
+        print(f"{name}: the run in {out} is already finished ({len(res.rows)} steps); "
+              "nothing to do (drop --resume to run it again)")
+        return 0
+    if res.status == "interrupted":
+        print(f"\ninterrupted: every finished step is kept in {out}; continue with --resume", file=sys.stderr)
+    solve = sum(e.seconds for e in res.equilibria)
+    print(f"{name}: {res.converged}/{len(res.equilibria)} solutions converged in {res.wall_seconds:.2f} s "
+          f"(IPOPT {solve:.2f} s) -> {out}")
+    for f in res.folds:
+        if f.kind == "traced":
+            print(f"  fold ({f.turn} of {f.parameter}): {f.value:.8g}, H(0) "
+                  f"{f.tip_curvature_per_nm:.5g} 1/nm, E {f.energy_total_kBT:.6g} kBT")
+        else:
+            print(f"  fold: {f.parameter} between {f.value_last_on_branch:.6g} and "
+                  f"{f.value_first_after_jump:.6g}; H(0) {f.tip_curvature_before_per_nm:.5g} -> "
+                  f"{f.tip_curvature_after_per_nm:.5g} 1/nm (row flagged 'jump')")
+    if res.stopped_by:
+        print(f"  stopped: {res.stopped_by}")
+    for e in res.equilibria:
+        if not e.success:
+            print(f"  failed at {e.value}: {e.message}")
+    if res.plots:
+        print("  plots: " + ", ".join(p.name for p in res.plots))
+    return 130 if res.status == "interrupted" else 0

@@ -1,0 +1,29 @@
+"""`casmem sweep CONFIG`: the config's scan on a (tension, C0) grid, in parallel."""
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    w = sub.add_parser("sweep", help="phase diagram: the config's scan on a (tension, C0) grid, in parallel")
+    w.add_argument("config")
+    w.add_argument("--out", help="sweep directory (default: output.dir or results/<name>)")
+    w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key, e.g. --set sweep.tension.steps=4 (repeatable)")
+    w.add_argument("--workers", type=int, help="parallel cases (default: sweep.workers)")
+    w.add_argument("--backend", help="joblib backend: loky, multiprocessing, threading, dask, sequential")
+    w.add_argument("--retry-failed", action="store_true", help="recompute cases recorded as failed")
+    w.add_argument("--no-plots", action="store_true", help="skip phase_diagram.png and cusp.png")
+    w.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from .. import api
+    from ..sweeps.runner import main_summary
+    from . import overrides
+    ov = overrides(args.set)
+    if args.workers is not None:
+        ov["sweep.workers"] = args.workers
+    if args.backend is not None:
+        ov["sweep.backend"] = args.backend
+    res = api.sweep(args.config, ov, args.out, retry_failed=args.retry_failed, plots=not args.no_plots)
+    print(main_summary(res))
+    return 0 if res.status == "finished" else 130

@@ -1,0 +1,219 @@
+"""What every scan method shares: step records, progress, interrupts, folds and writing.
+
+A driver walks a scan (`scan.method`) and records each solution as a `Step`; with a RunWriter
+each step becomes a full record (row, profile, meta, the whole Solution and the driver's loop
+state) that `--resume` continues from, bit for bit. Methods: `DRIVERS` in casmem.solvers.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+from ..io.rows import profile_arrays, solution_row
+from ..model.scene import Scene
+from ..result import Fold
+from ..transcription.solution import Solution
+
+
+@dataclass
+class Step:
+    """One recorded solution of a scan."""
+    value: Optional[float]
+    scene: Scene
+    solution: Solution
+    substeps: int = 1
+    halvings: int = 0
+    flag: str = ""
+    reached: Optional[tuple] = None   # (value, solution) last converged on the way, if it failed
+    branch: Optional[str] = None      # None: "stable" when converged (a minimizer)
+    meta: dict = field(default_factory=dict)    # what else this method records
+
+
+class Interrupts:
+    """SIGINT/SIGTERM become a flag that the scan checks between solves.
+
+    CasADi catches a KeyboardInterrupt raised inside IPOPT's callbacks, warns and
+    lets IPOPT go on (the interrupted evaluation counts as failed, so the step may
+    even take a different path): Ctrl-C would often be lost. With a flag nothing is
+    raised inside IPOPT; the scan raises KeyboardInterrupt itself before the next
+    solve, between whole steps' records. A second signal exits at once (every file
+    is written by atomic rename, so that is safe too).
+    """
+
+    SIGNALS = ("SIGINT", "SIGTERM")
+
+    def __init__(self):
+        self.caught = None
+        self._old = {}
+
+    def __enter__(self):
+        self.caught = None
+        if threading.current_thread() is threading.main_thread():
+            for name in self.SIGNALS:
+                sig = getattr(signal, name)
+                try:
+                    self._old[sig] = signal.signal(sig, self._handler)
+                except (ValueError, OSError):   # not settable here: keep the default
+                    pass
+        return self
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
+        return False
+
+    def _handler(self, signum, frame):
+        if self.caught is not None:       # the second one: stop now
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        self.caught = signum
+        os.write(2, b"\ncasmem: stopping after the current solve (interrupt again to stop at once)\n")
+
+    def check(self):
+        if self.caught is not None:
+            raise KeyboardInterrupt(signal.Signals(self.caught).name)
+
+
+class Progress:
+    """A progress bar (tqdm, shown after 2 s on a terminal); a no-op when disabled or absent."""
+
+    def __init__(self, enabled: bool, label: str, total=None, initial: int = 0, unit: str = "step"):
+        self.bar = None
+        if not enabled:
+            return
+        try:
+            from tqdm import tqdm
+        except ImportError:      # progress is a nicety, never a failure
+            return
+        self.bar = tqdm(total=total, initial=initial, delay=2.0, disable=None, unit=unit,
+                        dynamic_ncols=True, desc=label)
+
+    def update(self, note: str = "") -> None:
+        if self.bar is not None:
+            self.bar.update(1)
+            if note:
+                self.bar.set_postfix_str(note)
+
+    def close(self, complete: bool = False) -> None:
+        """complete: the scan ended early by a rule (a stop, not a failure): fill the bar."""
+        if self.bar is not None:
+            if complete and self.bar.total:
+                self.bar.n = self.bar.total
+                self.bar.refresh()
+            self.bar.close()
+
+
+class Driver:
+    """Base of the scan methods. Subclasses implement `walk()` (the scan loop, which calls
+    `emit` for each step) and `restore(records)` (their loop state from step records)."""
+
+    method = ""
+
+    def __init__(self, scene: Scene, writer=None, progress: bool = True,
+                 on_step: Optional[Callable[[Step], None]] = None):
+        self.scene = scene
+        self.writer = writer
+        self.progress = progress
+        self.on_step = on_step
+        self.steps: list[Step] = []
+        self.folds: list[Fold] = []
+        self.stopped_by = ""
+        self.par = scene.get("scan.parameter")
+        dim = scene.dimensionless()
+        self.R0, self.c0 = dim.R0, dim.c0
+        self._interrupts = Interrupts()
+        self._pending_folds: list[Fold] = []
+        self.bar = Progress(False, "")
+
+    # --- the scan --------------------------------------------------------------------
+    def run(self):
+        """Walk the scan; with a resumed writer, continue from its last finished step."""
+        records = getattr(self.writer, "records", None) or []
+        state = self.restore(records) if records else None
+        with self._interrupts:
+            try:
+                self.walk(state)
+            finally:
+                self.bar.close(complete=bool(self.stopped_by) and not self.stopped_by.startswith("3 consecutive"))
+        return self
+
+    def walk(self, state) -> None:
+        raise NotImplementedError
+
+    def restore(self, records: list):
+        raise NotImplementedError
+
+    def scene_at(self, value) -> Scene:
+        return self.scene if self.par is None or value is None else self.scene.with_value(self.par, value)
+
+    def check_interrupt(self) -> None:
+        self._interrupts.check()
+
+    def start_progress(self, total=None, initial: int = 0, unit: str = "step") -> None:
+        self.bar = Progress(self.progress, self.scene.get("name"), total, initial, unit)
+
+    # --- recording ---------------------------------------------------------------------
+    def add_fold(self, fold: Fold) -> None:
+        """Kept aside until the next step is recorded: an interrupted step leaves no trace."""
+        self._pending_folds.append(fold)
+
+    def emit(self, step: Step, state: dict) -> None:
+        """Record one step (and the folds found on the way to it) with the loop state after it."""
+        folds, self._pending_folds = self._pending_folds, []
+        self.folds.extend(folds)
+        self.steps.append(step)
+        if self.writer is not None:
+            for f in folds:
+                self.writer.folds.append(f.as_dict())
+                self.writer.events.append(fold_event(f))
+            k = len(self.steps) - 1
+            self.writer.add(*self.record(k, step), solution=step.solution, state=state)
+        if self.on_step is not None:
+            self.on_step(step)
+
+    def amend_last(self, step: Step, state: dict) -> None:
+        """Replace the last recorded step (the tracer's switch of control re-solves it)."""
+        self.steps[-1] = step
+        if self.writer is not None:
+            k = len(self.steps) - 1
+            self.writer.amend(*self.record(k, step), solution=step.solution, state=state)
+
+    def record(self, k: int, step: Step):
+        """(row, profile, meta) of step k."""
+        sol = step.solution
+        row = solution_row(step.scene, sol, k, step.value, step.flag)
+        if step.branch is not None:
+            row["branch"] = step.branch
+        prof = profile_arrays(step.scene, sol) if sol.converged else None
+        meta = {"step": k, "scan_value": step.value, "status": sol.status, "ipopt_status": sol.ipopt_status,
+                "message": sol.message, "iterations": sol.iterations, "seconds": sol.seconds,
+                "kkt_residual": sol.kkt_residual, "substeps": step.substeps, "halvings": step.halvings,
+                "flag": step.flag, **step.meta}
+        return row, prof, meta
+
+    def restored_steps(self, records: list) -> list[Step]:
+        """The Steps of the records (each the recorded Solution, bit for bit)."""
+        out = []
+        for rec in records:
+            m = rec["meta"]
+            v = m["scan_value"]
+            extra = {k: m[k] for k in m if k not in _BASE_META}
+            out.append(Step(v, self.scene_at(v), rec["solution"], m.get("substeps", 1), m.get("halvings", 0),
+                            m.get("flag", ""), branch=rec["row"].get("branch") or None, meta=extra))
+        self.folds = [Fold.from_dict(f) for f in self.writer.folds]
+        return out
+
+
+_BASE_META = {"step", "scan_value", "status", "ipopt_status", "message", "iterations", "seconds",
+              "kkt_residual", "substeps", "halvings", "flag"}
+
+
+def fold_event(f: Fold) -> str:
+    if f.kind == "traced":
+        return f"fold: {f.parameter} = {f.value:.8g}"
+    return f"fold: {f.parameter} in [{f.value_last_on_branch:.6g}, {f.value_first_after_jump:.6g}]"
