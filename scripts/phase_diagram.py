@@ -20,7 +20,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from casmem.model import config as cfgmod  # noqa: E402
-from casmem.sweeps.runner import CLASSES, VES_BAND, main_summary, run_sweep, ves_check  # noqa: E402
+from casmem.sweeps.classify import CLASSES, VES_BAND, ves_check  # noqa: E402
+from casmem.sweeps.runner import main_summary, run_sweep  # noqa: E402
 
 
 def report(res, cfg, wall) -> str:

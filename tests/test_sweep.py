@@ -184,3 +184,27 @@ def test_cli_sweep_runs_and_rejects_a_bad_grid(tmp_path, capsys):
     assert main(["sweep", str(p), "--out", str(out), "--set", "sweep.tension.start=1e-4", "--backend", "spark"]) == 2
     err = capsys.readouterr().err
     assert "sweep.backend" in err and "one of loky" in err
+
+
+def test_an_interrupted_case_resumes_from_its_step_records(tmp_path):
+    """A case killed mid-scan (step records kept, no case.json) continues where it stopped
+    and ends with the rows of an uninterrupted case."""
+    import shutil
+    cfg = small_cfg((1e-3, 1e-3, 1), (0.02, 0.02, 1))
+    ref = tmp_path / "ref"
+    sw.run_sweep(cfg, ref, workers=1, backend="sequential", plots=False, log=lambda s: None)
+    case = next((ref / "cases").iterdir())
+    rows_ref = list(csv.DictReader(open(case / "summary.csv")))
+    assert len(rows_ref) > 6
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    killed = out / "cases" / case.name
+    (killed / "case.json").unlink()
+    for p in sorted((killed / "checkpoints").glob("step_*.npz"))[5:]:
+        p.unlink()
+    res = sw.run_sweep(cfg, out, workers=1, backend="sequential", plots=False, log=lambda s: None)
+    assert res.computed == 1
+    drop = lambda rows: [{k: v for k, v in r.items() if k != "solve_seconds"} for r in rows]
+    assert drop(list(csv.DictReader(open(killed / "summary.csv")))) == drop(rows_ref)
+    assert "resumed after 5 finished steps" in json.loads((killed / "run.json").read_text())["events"]
+    assert res.records[0]["classification"] == json.loads((case / "case.json").read_text())["classification"]

@@ -1,0 +1,130 @@
+"""Classification of a sweep case (the paper's phase diagram, Fig. 5) and the Ves = 1 check.
+
+- closed: the neck stop rule fired, no significant fold on the way;
+- snapthrough: a fold whose jump raises H(0) by at least SIGNIFICANT_JUMP * |C0|;
+- open: the scan reached its last value with neither;
+- failed: nothing converged, three steps in a row failed, the last value could not be
+  reached, or the case raised.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# A fold counts as a snapthrough when H(0) rises across the jump by at least this
+# fraction of C0. Measured: real snapthroughs jump by 0.3-0.6 C0; the fold test's
+# false alarm in the last step of a fast neck closure (the neck radius goes like a
+# square root of the remaining area, so the tip-height change does not halve under
+# bisection) changes H(0) by ~1e-4 C0. 5% is also the continuation's own H(0) scale.
+SIGNIFICANT_JUMP = 0.05
+# Away from the transition band the classification must follow Ves = 1.
+VES_BAND = (0.5, 2.0)
+CLASSES = ("closed", "snapthrough", "open", "failed")
+
+
+def _num(v):
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def significant(fold: dict, c0: float) -> bool:
+    """Does this fold's jump raise H(0) by at least SIGNIFICANT_JUMP |C0| (a snapthrough)?"""
+    if c0 == 0.0:
+        return False
+    jump = fold["tip_curvature_after_per_nm"] - fold["tip_curvature_before_per_nm"]
+    return math.copysign(1.0, c0) * jump >= SIGNIFICANT_JUMP * abs(c0)
+
+
+def summarize(rows: list[dict], converged: list[bool], folds: list[dict], stopped_by: str, c0: float) -> dict:
+    """Classification and summary from a finished continuation (its summary rows)."""
+    ok = [r for r, c in zip(rows, converged) if c]
+    folds = [dict(f, tip_curvature_jump_per_nm=f["tip_curvature_after_per_nm"] - f["tip_curvature_before_per_nm"],
+                  significant=significant(f, c0)) for f in folds]
+    n_sig = sum(f["significant"] for f in folds)
+    out = {"folds": folds, "stopped_by": stopped_by, "steps": len(rows), "converged_steps": len(ok),
+           "failed_steps": len(rows) - len(ok), "status": "ok", "error": None, "warnings": []}
+    warn = out["warnings"]
+    if ok:
+        last = ok[-1]
+        out["final"] = {"coat_area_nm2": _num(last["coat_area_nm2"]), "scan_value": _num(last["scan_value"]),
+                        "neck_radius_nm": _num(last["neck_radius_nm"]),
+                        "tip_curvature_per_nm": _num(last["tip_curvature_per_nm"]),
+                        "tip_height_nm": _num(last["tip_height_nm"]),
+                        "energy_total_kBT": _num(last["energy_total_kBT"])}
+        h = np.array([_num(r["tip_curvature_per_nm"]) for r in ok], float)
+        a = np.array([_num(r["coat_area_nm2"]) for r in ok], float)
+        dh = np.abs(np.diff(h))
+        big = int(np.argmax(dh)) if dh.size else None
+        out["tip_curvature_path"] = {
+            "first": h[0], "last": h[-1], "min": float(h.min()), "max": float(h.max()),
+            "largest_step_change": None if big is None else float(dh[big]),
+            "largest_step_at_coat_area_nm2": None if big is None else [a[big], a[big + 1]]}
+        negative = [r for r in ok if (_num(r["neck_radius_nm"]) or 0.0) < 0.0]
+        if negative:
+            warn.append(f"{len(negative)} solution(s) with a negative neck radius (the meridian crosses the "
+                        f"axis: self-intersecting, unphysical), first at coat area "
+                        f"{_num(negative[0]['coat_area_nm2']):.6g} nm^2")
+    ignored = [f for f in folds if not f["significant"]]
+    if ignored:
+        warn.append(f"{len(ignored)} fold(s) ignored: the H(0) jump is below {SIGNIFICANT_JUMP:g} |C0| "
+                    f"(a fast neck closure, not a snapthrough)")
+    if len(rows) > len(ok):
+        warn.append(f"{len(rows) - len(ok)} failed step(s); the scan went on from the last good solution")
+
+    closed = stopped_by.startswith("neck")
+    if not ok:
+        msg = rows[0]["message"] if rows else "no steps"
+        cls, reason = "failed", f"no step converged: {msg}"
+    elif stopped_by.startswith("3 consecutive"):
+        cls, reason = "failed", (f"{stopped_by}: {rows[-1]['message']}; try more scan.steps, "
+                                 "solver.max_halvings or solver.max_iter")
+    elif n_sig:
+        cls = "snapthrough"
+        f = next(f for f in folds if f["significant"])
+        reason = (f"fold between {f['value_last_on_branch']:.6g} and {f['value_first_after_jump']:.6g}: "
+                  f"H(0) {f['tip_curvature_before_per_nm']:.4g} -> {f['tip_curvature_after_per_nm']:.4g} 1/nm"
+                  + ("; then the neck closed" if closed else "; the neck did not close"))
+    elif closed:
+        cls, reason = "closed", stopped_by
+    elif converged[-1]:
+        cls, reason = "open", "the scan reached its last value without a neck closure or a fold"
+        neck = out["final"]["neck_radius_nm"]
+        if neck is not None:
+            reason += f" (an Omega bud, neck {neck:.3g} nm, not closed to the threshold)"
+    else:
+        cls, reason = "failed", f"the scan's last value did not converge: {rows[-1]['message']}"
+    if cls == "failed":
+        out["status"] = "failed"
+        out["error"] = reason
+    out["classification"], out["reason"] = cls, reason
+    return out
+
+
+def ves_check(recs: list, band=VES_BAND) -> dict:
+    """Closed/snapthrough where Ves > band[1], open where Ves < band[0]."""
+    agree, disagree, inside = 0, [], 0
+    for r in recs:
+        v, cls = r["vesiculation_number"], r["classification"]
+        if cls == "failed":
+            continue
+        if band[0] <= v <= band[1]:
+            inside += 1
+            continue
+        want = ("closed", "snapthrough") if v > band[1] else ("open",)
+        if cls in want:
+            agree += 1
+        else:
+            disagree.append({"case": r["case"], "ves": v, "classification": cls})
+    return {"band": list(band), "outside_band_agree": agree, "outside_band_disagree": disagree,
+            "inside_band": inside,
+            "inside_band_classes": counts([r for r in recs if band[0] <= r["vesiculation_number"] <= band[1]])}
+
+
+def counts(recs) -> dict:
+    return {c: sum(r["classification"] == c for r in recs) for c in CLASSES}
+
+
