@@ -10,7 +10,7 @@ import numpy as np
 from ..model.config import collar_band, get as cfg_get
 
 
-def _mpl():
+def pyplot():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -22,7 +22,7 @@ def read_summary(run_dir) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def _col(rows, key):
+def column(rows, key):
     out = []
     for r in rows:
         try:
@@ -35,13 +35,13 @@ def _col(rows, key):
 def _xaxis(meta, rows):
     par = meta["config"]["scan"]["parameter"]
     if par == "coat.area" or par is None:
-        return _col(rows, "coat_area_nm2"), "coat area (nm$^2$)"
-    return _col(rows, "scan_value"), par
+        return column(rows, "coat_area_nm2"), "coat area (nm$^2$)"
+    return column(rows, "scan_value"), par
 
 
 def plot_run(run_dir) -> list[Path]:
     run_dir = Path(run_dir)
-    plt = _mpl()
+    plt = pyplot()
     meta = json.loads((run_dir / "run.json").read_text())
     rows = read_summary(run_dir)
     if not rows:
@@ -89,7 +89,7 @@ def plot_run(run_dir) -> list[Path]:
 
     # tip curvature
     fig, ax = plt.subplots(figsize=(6, 4))
-    H = _col(rows, "tip_curvature_per_nm")
+    H = column(rows, "tip_curvature_per_nm")
     unstable = np.array([r.get("branch") == "unstable" for r in rows])
     if unstable.any():        # a traced curve: one line, stable and unstable points apart
         ax.plot(x[ok], H[ok], "-", color="0.6", lw=0.8)
@@ -121,7 +121,7 @@ def plot_run(run_dir) -> list[Path]:
 
     # loads: force and energy against the tip depth (and tip curvature for a pinch)
     if load.get("type"):
-        F = _col(rows, "force_pN")
+        F = column(rows, "force_pN")
         against = [("tip_height_nm", "tip height Z (nm)")]
         if pinch or load.get("control") == "tip_curvature":
             against.append(("tip_curvature_per_nm", "tip curvature H(0) (1/nm)"))
@@ -129,11 +129,11 @@ def plot_run(run_dir) -> list[Path]:
             against.append(("coat_area_nm2", "coat area (nm$^2$)"))
         fig, axes = plt.subplots(2, len(against), figsize=(5 * len(against), 6.5), squeeze=False)
         for j, (key, lab) in enumerate(against):
-            xv = _col(rows, key)
+            xv = column(rows, key)
             axes[0, j].plot(xv[ok], F[ok], ".-")
             axes[0, j].set_ylabel(f"{load['type']} force (pN)")
-            axes[1, j].plot(xv[ok], _col(rows, "energy_total_kBT")[ok], ".-", label="total")
-            axes[1, j].plot(xv[ok], _col(rows, "energy_bending_H2_kBT")[ok], ".-", label="bending_H2 (paper)")
+            axes[1, j].plot(xv[ok], column(rows, "energy_total_kBT")[ok], ".-", label="total")
+            axes[1, j].plot(xv[ok], column(rows, "energy_bending_H2_kBT")[ok], ".-", label="bending_H2 (paper)")
             axes[1, j].set_ylabel("membrane energy (k$_B$T)")
             axes[1, j].set_xlabel(lab)
             axes[1, j].legend(fontsize=7)
@@ -150,7 +150,7 @@ def plot_run(run_dir) -> list[Path]:
                      ("energy_helfrich_kBT", "helfrich: $\\int k(H-C)^2 dA$"),
                      ("energy_bending_H2_kBT", "bending_H2: $\\int k H^2 dA$ (paper)"),
                      ("energy_tension_kBT", "tension: $\\lambda_0 (A - \\pi R^2)$")):
-        ax.plot(x[ok], _col(rows, key)[ok], ".-", label=lab, ms=3)
+        ax.plot(x[ok], column(rows, key)[ok], ".-", label=lab, ms=3)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("energy (k$_B$T)")
     ax.set_title(f"{name} (W = k(H-C)$^2$, k = 2$\\kappa$)", fontsize=9)

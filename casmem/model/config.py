@@ -1,6 +1,6 @@
 """YAML configs: one schema table gives defaults, validation and the commented default.
 
-Configs are in physical units (DESIGN.md section 6). `load_config` returns a
+Configs are in physical units (docs/model.md, units). `load_config` returns a
 fully resolved nested dict or raises ConfigError naming the key, the value and
 the allowed range, before any solve.
 """

@@ -1,6 +1,6 @@
 """One place for the physics shared by the NLP, the BVP check and the outputs.
 
-Conventions (DESIGN.md section 1): W = k (H - C)^2 with k twice the usual kappa;
+Conventions (docs/model.md): W = k (H - C)^2 with k twice the usual kappa;
 lengths in R0, rigidities in k0 = k_bare, alpha = a / (2 pi R0^2), energies in 2 pi k0.
 Every function here takes numpy arrays or CasADi expressions alike.
 """

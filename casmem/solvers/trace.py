@@ -1,4 +1,4 @@
-"""Branch tracing through folds, with stability and energy barriers (DESIGN.md section 4).
+"""Branch tracing through folds, with stability and energy barriers (docs/tracing.md).
 
 The coat's area-weighted mean height Zc is prescribed by a constraint (the coat-pull load
 under displacement control). That turns every point of the S-curve into a constrained

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model.physics import c0_at_ves
-from ..io.plots import _col, _mpl, read_summary
+from ..io.plots import column, pyplot, read_summary
 
 STYLE = {  # the paper's colours (Fig. 5): blue closed, green snapthrough, red open
     "closed": dict(color="tab:blue", marker="o"),
@@ -23,7 +23,7 @@ def plot_sweep(out, cfg: dict, recs: list) -> list[Path]:
 
 
 def phase_diagram(out: Path, cfg: dict, recs: list) -> Path:
-    plt = _mpl()
+    plt = pyplot()
     k = cfg["membrane"]["bending_rigidity"]
     fig, ax = plt.subplots(figsize=(8.0, 4.8), layout="constrained")
     for cls, st in STYLE.items():
@@ -64,7 +64,7 @@ def cusp(out: Path, recs: list):
     sel = [r for r in recs if r["spontaneous_curvature_per_nm"] != 0.0 and r["scan"]["parameter"] == "coat.area"]
     if not sel:
         return None
-    plt = _mpl()
+    plt = pyplot()
     c0s = sorted({r["spontaneous_curvature_per_nm"] for r in sel})
     n = len(c0s)
     ncol = min(3, n)
@@ -85,7 +85,7 @@ def cusp(out: Path, recs: list):
             except OSError:
                 continue
             ok = np.array([row["status"] in ("ok", "acceptable") for row in rows], bool)
-            a, h = _col(rows, "coat_area_nm2")[ok], _col(rows, "tip_curvature_per_nm")[ok]
+            a, h = column(rows, "coat_area_nm2")[ok], column(rows, "tip_curvature_per_nm")[ok]
             if a.size < 2:
                 continue
             order = np.argsort(a, kind="stable")

@@ -1,6 +1,6 @@
 """The paper's axisymmetric shape equations, solved by scipy.integrate.solve_bvp: an independent check.
 
-Units (DESIGN.md section 1): alpha = a / (2 pi R0^2), x = r/R0, y = z/R0, h = H R0, c = C R0,
+Units (docs/model.md): alpha = a / (2 pi R0^2), x = r/R0, y = z/R0, h = H R0, c = C R0,
 k~ = k / k_bare, lam = lambda R0^2 / k_bare, p~ = p R0^3 / k_bare, energies E / (2 pi k_bare).
 Dots are d/dalpha.
 
