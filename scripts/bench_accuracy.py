@@ -102,7 +102,7 @@ def main(argv=None):
             check = solve_shape_bvp(dim, g, edge="natural", tol=1e-8)
             ref_vs_bvp = abs(h_ref / check.tip_curvature - 1)
             print(f"lambda0={lam} area={area:g}: H_ref(0) R0 = {h_ref:.12f}, "
-                  f"y_ref(0)/R0 = {ref.tip_height:.9f}; solve_bvp tol 1e-8 (status {check.status}) "
+                  f"y_ref(0)/R0 = {ref.tip_height:.9f}; solve_bvp tol 1e-8 (status {check.code}) "
                   f"differs by {ref_vs_bvp:.1e} (rel.)", flush=True)
             rows.append(dict(tension=lam, area=area, method="nlp_ref", intervals=REF[0],
                              degree=REF[1], tol="", seconds=ref_t, ipopt_seconds=ref.seconds,
@@ -120,7 +120,7 @@ def main(argv=None):
                 r = solve_shape_bvp(dim, g, edge="natural", tol=tol)
                 rows.append(dict(tension=lam, area=area, method="bvp", intervals="", degree="",
                                  tol=tol, seconds=r.seconds, ipopt_seconds="", iterations="",
-                                 nodes=r.n_nodes, status=r.status, H0=r.tip_curvature,
+                                 nodes=r.n_nodes, status=r.code, H0=r.tip_curvature,
                                  rel_error=abs(r.tip_curvature / h_ref - 1), ref_vs_bvp=""))
     path = os.path.join(args.out, "bench_accuracy.csv")
     with open(path, "w", newline="") as f:

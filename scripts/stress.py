@@ -233,7 +233,7 @@ def bvp_check(scene, sol, ref):
         return f"error: {exc}"[:60], math.nan, time.perf_counter() - t
     c0 = abs(dim.c0)
     dh = abs(sol.tip_curvature - r.tip_curvature) / max(abs(r.tip_curvature), 0.05 * max(c0, 0.02))
-    return ("ok" if r.status == 0 else f"bvp status {r.status}"), dh, r.seconds
+    return ("ok" if r.success else f"bvp status {r.code}"), dh, r.seconds
 
 
 def classify(row):

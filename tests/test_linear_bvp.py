@@ -117,7 +117,7 @@ def test_bvp_flat_patch():
     dim = scene(c0=0.0)
     g = guess_from_linear(scene(c0=2e-3))       # start from a curved guess
     r = solve_shape_bvp(dim, g, tol=1e-8)
-    assert r.status == 0
+    assert r.success
     assert np.max(np.abs(r.y)) < 1e-10 and np.max(np.abs(r.h)) < 1e-10
     assert np.max(np.abs(r.psi)) < 1e-10
     assert np.max(np.abs(r.lam - dim.lam0)) < 1e-12
@@ -132,7 +132,7 @@ def test_bvp_approaches_linear_theory_as_c0_squared():
         dim = scene(c0=c0, gamma=2000.0)
         lin = linear_solution(dim)
         r = solve_shape_bvp(dim, guess_from_linear(dim, lin), tol=1e-8)
-        assert r.status == 0
+        assert r.success
         e = np.array([r.tip_curvature / lin.h0 - 1, r.tip_height / lin.y0 - 1,
                       r.energies["total"] / lin.energy - 1])
         assert np.all(np.abs(e) < 1e-4)
@@ -147,7 +147,7 @@ def test_bvp_pressure_sign_against_linear_theory():
     dim = scene(c0=0.0, pressure=1e-5)
     lin = linear_solution(dim)
     r = solve_shape_bvp(dim, guess_from_linear(dim, lin), tol=1e-8)
-    assert r.status == 0
+    assert r.success
     assert r.tip_height > 0 and r.tip_curvature < 0
     assert abs(r.tip_height / lin.y0 - 1) < 1e-5
     assert abs(r.tip_curvature / lin.h0 - 1) < 1e-5
@@ -162,7 +162,7 @@ def test_edge_conditions_differ_by_the_predicted_amount():
     g = guess_from_linear(dim, lin)
     rn = solve_shape_bvp(dim, g, edge="natural", tol=1e-8)
     rp = solve_shape_bvp(dim, g, edge="paper", tol=1e-8)
-    assert rn.status == 0 and rp.status == 0
+    assert rn.success and rp.success
     dl = rn.edge_curvature ** 2                     # k = 1 at the edge
     assert rn.edge_tension - dim.lam0 == pytest.approx(dl, rel=1e-9)
     assert rp.edge_tension == pytest.approx(dim.lam0, rel=1e-12)
@@ -188,7 +188,7 @@ def test_first_integral_with_stiff_coat():
     for c0 in (0.03, 0.1, 0.2):
         dim = dataclasses.replace(base, c0=c0)
         r = solve_shape_bvp(dim, g, tol=1e-8)
-        assert r.status == 0
+        assert r.success
         g = dict(alpha=r.alpha, x=r.x, y=r.y, psi=r.psi, h=r.h, lam=r.lam)
     scale = np.max(np.abs(r.x * np.sin(r.psi) * r.lam))
     assert r.first_integral_max < 1e-9 * scale

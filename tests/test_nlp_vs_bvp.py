@@ -70,7 +70,7 @@ def grow():
     g = guess_from_solution(sol)
     rn = solve_shape_bvp(dim, g, edge="natural", tol=1e-8)
     rp = solve_shape_bvp(dim, g, edge="paper", tol=1e-8)
-    assert rn.status == 0 and rp.status == 0
+    assert rn.success and rp.success
     return dim, sol, rn, rp
 
 
@@ -135,7 +135,7 @@ def test_nlp_approaches_linear_theory_as_c0_squared():
         assert np.all(np.abs(e) < 1e-4)
         errs.append(np.abs(e))
         r = solve_shape_bvp(dim, guess_from_linear(dim, lin), tol=1e-8)
-        assert r.status == 0
+        assert r.success
         assert abs(sol.tip_curvature / r.tip_curvature - 1) < 1e-6
     order = np.log2(errs[1] / errs[0])
     assert np.all((order > 1.5) & (order < 2.5)), order

@@ -194,8 +194,12 @@ def first_integral_residual(alpha, x, y, psi, h, lam, dim: Dimensionless, L=None
 @dataclass(frozen=True, eq=False)
 class BVPResult:
     """Solution of the shape BVP. Arrays start with the pole point (alpha = 0, from the series)
-    followed by the solve_bvp mesh (alpha = s^2/2, s >= s_eps)."""
-    status: int
+    followed by the solve_bvp mesh (alpha = s^2/2, s >= s_eps).
+
+    The result contract (casmem.result): status "ok" or "failed", `message` (solve_bvp's);
+    `code` is solve_bvp's own status (0 converged, 1 max_nodes, 2 singular Jacobian, 3 tol)."""
+    status: str
+    code: int
     message: str
     alpha: np.ndarray
     x: np.ndarray
@@ -220,7 +224,7 @@ class BVPResult:
 
     @property
     def success(self) -> bool:
-        return self.status == 0
+        return self.status == "ok"
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -359,7 +363,7 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
     h0, y0, l0 = (float(v) for v in res.p)
     x_edge = float(Yn[0, -1])
     en = energies_from_solution(lambda f: gauss_integral(res.sol, s_n, f), dim, s_eps, h0, x_edge)
-    return BVPResult(status=int(res.status), message=str(res.message),
+    return BVPResult(status="ok" if res.status == 0 else "failed", code=int(res.status), message=str(res.message),
                      **with_pole(s_n, Yn, h0, y0, l0, dim), tip_curvature=h0, tip_height=y0,
                      tip_tension=l0, edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),
                      edge_tension=float(Yn[5, -1]), energies=en, n_nodes=int(len(s_n)),

@@ -82,7 +82,15 @@ class AreaResult:
 
     @property
     def success(self) -> bool:
-        return self.bvp.status == 0
+        return self.bvp.success
+
+    @property
+    def status(self) -> str:
+        return self.bvp.status
+
+    @property
+    def message(self) -> str:
+        return self.bvp.message
 
 
 def guess_from_result(r, alpha=None) -> dict:
@@ -309,7 +317,7 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     s_a = float(s_n[0])
     x_edge = float(Yn[0, -1])
     en = _energies_sigma(res.sol, sig_n, emap, dim_f, s_a, h0, x_edge)
-    b = BVPResult(status=int(res.status), message=str(res.message),
+    b = BVPResult(status="ok" if res.status == 0 else "failed", code=int(res.status), message=str(res.message),
                   **with_pole(s_n, Yn, h0, y0, l0, dim_f), tip_curvature=h0, tip_height=y0,
                   tip_tension=l0, edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),
                   edge_tension=float(Yn[5, -1]), energies=en, n_nodes=int(len(sig_n)),

@@ -280,7 +280,7 @@ def check_item(item: Item, edge="natural", tol=BVP_TOL, max_nodes=BVP_MAX_NODES)
     primary = "paper" if edge == "paper" else "natural"
     r, err = _run_bvp(dim, guess, primary, tol, max_nodes)
     if r is None or not r.success:
-        row.update(verdict="unchecked", bvp_status="error" if r is None else r.status,
+        row.update(verdict="unchecked", bvp_status="error" if r is None else r.code,
                    message=err or f"solve_bvp: {r.message.rstrip('.')} ({r.n_nodes} nodes); {_bvp_hint(sol, R0)}")
         if r is not None:
             row.update(bvp_nodes=r.n_nodes, bvp_seconds=round(r.seconds, 3))
@@ -289,7 +289,7 @@ def check_item(item: Item, edge="natural", tol=BVP_TOL, max_nodes=BVP_MAX_NODES)
     lam_bvp = r.sol(np.sqrt(2.0 * sol.alpha_nodes[1:]))[5]     # scipy's C1 interpolant, not linear
     dlam = float(np.max(np.abs(sol.tension - lam_bvp)))
     row.update(
-        bvp_status=r.status, H0_bvp_per_nm=r.tip_curvature / R0,
+        bvp_status=r.code, H0_bvp_per_nm=r.tip_curvature / R0,
         dH0_rel=_rel(sol.tip_curvature, r.tip_curvature),
         dz0_nm=(sol.tip_height - r.tip_height) * R0,
         dedge_radius_nm=(sol.edge_radius - r.edge_radius) * R0,
@@ -302,9 +302,9 @@ def check_item(item: Item, edge="natural", tol=BVP_TOL, max_nodes=BVP_MAX_NODES)
     if edge == "both":
         rp, _ = _run_bvp(dim, guess, "paper", tol, max_nodes)
         if rp is None or not rp.success:
-            row["paper_status"] = "error" if rp is None else rp.status
+            row["paper_status"] = "error" if rp is None else rp.code
         else:
-            row.update(paper_status=rp.status,
+            row.update(paper_status=rp.code,
                        edge_gap_H0_rel=_rel(r.tip_curvature, rp.tip_curvature),
                        edge_gap_z0_nm=(r.tip_height - rp.tip_height) * R0,
                        edge_gap_E_total_rel=_rel(r.energies["total"], rp.energies["total"]))
