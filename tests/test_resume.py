@@ -121,6 +121,8 @@ def test_solution_roundtrip_is_bit_identical(reference):
         a, c = getattr(sol, f.name), getattr(back, f.name)
         if isinstance(a, np.ndarray):
             assert a.dtype == c.dtype and a.tobytes() == c.tobytes(), f.name
+        elif f.name == "structure":
+            assert a == c
         else:
             assert json.dumps(a) == json.dumps(c), f.name
 
@@ -355,3 +357,14 @@ def test_traced_run_resumes_to_the_uninterrupted_result(traced_reference, tmp_pa
     assert_same_run(out, ref)
     ja, jb = (json.loads((d / "run.json").read_text()) for d in (out, ref))
     assert json.dumps(ja["barriers"]) == json.dumps(jb["barriers"])
+
+
+def test_step_records_hold_only_what_resume_needs(reference):
+    """A record keeps the Solution's raw NLP data and the JSON of row, meta and loop state;
+    the arrays of the Solution and the profile are rebuilt from them (bit for bit, above)."""
+    _, ref = reference
+    p = ref / "checkpoints" / "step_00010.npz"
+    with np.load(p) as z:
+        assert set(z.files) == {"w", "lam_g", "lam_x", "p", "solution", "record", "scan_value"}
+        raw = sum(z[k].nbytes for k in ("w", "lam_g", "lam_x", "p"))
+    assert p.stat().st_size < raw     # compressed (lam_x is mostly zeros)

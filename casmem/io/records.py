@@ -2,45 +2,46 @@
 from __future__ import annotations
 
 import json
-from dataclasses import fields
+from dataclasses import asdict
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
 from ..model import config as cfgmod
+from ..transcription.nlp import Structure, problem_for
 from ..transcription.solution import Solution
 from .provenance import json_default
 
-CHECKPOINT_FORMAT = 2        # a step record: row, meta, loop state and the whole Solution
+CHECKPOINT_FORMAT = 3        # a step record: row, meta, loop state and the Solution's raw NLP data
+_KEPT = ("status", "message", "ipopt_status", "iterations", "seconds", "kkt_residual")
 
 
 def solution_arrays(sol: Solution) -> dict:
-    """Every field of a Solution as npz entries: arrays as they are, the rest as one JSON.
+    """What a record keeps of a Solution: its raw NLP data (w, multipliers, parameters) as
+    arrays and its solver outcome and structure as one JSON; everything else follows.
 
-    npz keeps float64 arrays bit for bit and JSON writes floats by repr, which reads
-    back to the same double, so `solution_from_arrays` returns the Solution the run
-    had in memory: a resumed run warm-starts from exactly the same point.
+    npz keeps float64 arrays bit for bit, JSON writes floats by repr (which reads back to the
+    same double), and Problem.read is deterministic, so `solution_from_arrays` returns the
+    Solution the run had in memory: a resumed run warm-starts from exactly the same point.
     """
-    arrays, scalars = {}, {}
-    for f in fields(Solution):
-        v = getattr(sol, f.name)
-        if isinstance(v, np.ndarray):
-            arrays[f.name] = v
-        else:
-            scalars[f.name] = v
-    arrays["solution"] = np.array(json.dumps(scalars, default=json_default))
-    return arrays
+    scalars = {k: getattr(sol, k) for k in _KEPT}
+    scalars["structure"] = asdict(sol.structure)
+    return {"w": sol.w, "lam_g": sol.lam_g, "lam_x": sol.lam_x, "p": sol.p,
+            "solution": np.array(json.dumps(scalars, default=json_default))}
 
 
 def solution_from_arrays(z) -> Solution:
     scalars = json.loads(str(z["solution"]))
-    arrays = {f.name: np.array(z[f.name]) for f in fields(Solution) if f.name not in scalars}
-    return Solution(**scalars, **arrays)
+    prob = problem_for(Structure(**scalars.pop("structure")))
+    return prob.read(np.array(z["w"]), np.array(z["lam_g"]), np.array(z["lam_x"]), np.array(z["p"]),
+                     scalars["status"], scalars["message"], scalars["ipopt_status"], scalars["iterations"],
+                     scalars["seconds"], scalars["kkt_residual"])
 
 
 def read_checkpoint(path: Path) -> Optional[dict]:
-    """One step record, or None if the file is missing, damaged or of another format."""
+    """One step record (with its Solution rebuilt), or None if the file is missing, damaged or
+    of another format."""
     try:
         with np.load(path, allow_pickle=False) as z:
             if "record" not in z.files:
@@ -48,10 +49,6 @@ def read_checkpoint(path: Path) -> Optional[dict]:
             rec = json.loads(str(z["record"]))
             if rec.get("format") != CHECKPOINT_FORMAT:
                 return None
-            prof = {k[len("profile_"):]: np.array(z[k]) for k in z.files if k.startswith("profile_")}
-            if prof:
-                prof["step"] = int(prof["step"])
-            rec["profile"] = prof or None
             rec["solution"] = solution_from_arrays(z)
         return rec
     except Exception:   # a damaged file is an unfinished step, whatever numpy raises

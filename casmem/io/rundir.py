@@ -19,7 +19,7 @@ from ..transcription.solution import Solution
 from .atomic import atomic_write, remove_temp_files
 from .provenance import SIGN_CONVENTIONS, UNITS, json_default, versions
 from .records import CHECKPOINT_FORMAT, config_differences, load_records, solution_arrays
-from .rows import csv_line
+from .rows import csv_line, profile_arrays
 
 
 class ResumeError(cfgmod.ConfigError):
@@ -117,11 +117,14 @@ class RunWriter:
         self.records = load_records(self.ckpt_dir, old["run_id"])
         self.previous_status = old.get("status")
         self.prior_seconds = float(old.get("wall_seconds") or 0.0)
+        par = self.scene.get("scan.parameter")
         for rec in self.records:
             self.rows.append(rec["row"])
             self.steps_meta.append(rec["meta"])
-            if rec["profile"] is not None:
-                self.profiles.append(rec["profile"])
+            sol, v = rec["solution"], rec["meta"]["scan_value"]
+            if sol.converged:       # the profile follows from the Solution and its scene
+                sc = self.scene if par is None or v is None else self.scene.with_value(par, v)
+                self.profiles.append(dict(profile_arrays(sc, sol), step=rec["row"]["step"]))
         if self.records:
             self.folds = list(self.records[-1]["folds"])
             self.events = list(self.records[-1]["events"])
@@ -162,19 +165,19 @@ class RunWriter:
         self.flush(profiles=False)
 
     def write_record(self, row, profile, meta, solution: Solution, state: dict) -> None:
+        """checkpoints/step_NNNNN.npz (compressed): the row, meta, loop state, folds and events
+        as JSON, and the Solution's raw NLP data (the profile follows from it)."""
         rec = {"format": CHECKPOINT_FORMAT, "run_id": self.meta["run_id"], "step": row["step"],
                "row": row, "meta": meta, "state": state, "folds": self.folds, "events": self.events}
         arrays = solution_arrays(solution)
         arrays["scan_value"] = np.array(np.nan if meta.get("scan_value") is None else meta["scan_value"])
         arrays["record"] = np.array(json.dumps(rec, default=json_default))
-        if profile is not None:
-            arrays.update({("profile_" + k): v for k, v in profile.items()})
         self._write_npz(row["step"], arrays)
 
     def _write_npz(self, step: int, arrays: dict) -> None:
         self.ckpt_dir.mkdir(parents=True, exist_ok=True)
         b = io.BytesIO()
-        np.savez(b, **arrays)
+        np.savez_compressed(b, **arrays)
         atomic_write(self.ckpt_dir / f"step_{step:05d}.npz", b.getvalue())
 
     def _summary_csv(self) -> str:

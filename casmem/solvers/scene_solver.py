@@ -11,10 +11,9 @@ from ..model.physics import area_to_alpha
 from ..model.scene import Scene
 from ..transcription import warmstart
 from ..transcription.mesh import material_nodes, adapted_nodes
-from ..transcription.nlp import Problem, Structure
+from ..transcription.nlp import Structure, problem_for
 from ..transcription.solution import Solution
 
-_PROBLEMS: dict = {}      # Structure -> Problem
 _SOLVERS: dict = {}       # (Structure, IPOPT options) -> Ipopt
 NECK_CLOSED_NM = 0.5   # a narrower neck has closed: the model (a surface without self-contact) ends
 
@@ -47,13 +46,6 @@ def checked(scene: Scene, sol: Solution, warm: Optional[Solution] = None) -> Sol
     if hint and hint not in sol.message:
         return replace(sol, message=sol.message + hint)
     return sol
-
-
-def problem_for(structure: Structure) -> Problem:
-    """One NLP per structure, cached for the process."""
-    if structure not in _PROBLEMS:
-        _PROBLEMS[structure] = Problem(structure)
-    return _PROBLEMS[structure]
 
 
 def ipopt_for(structure: Structure, ipopt_options: dict) -> Ipopt:

@@ -50,6 +50,16 @@ class Structure:
     load: Optional[str] = None   # a key of casmem.model.loads.LOADS
 
 
+_PROBLEMS: dict = {}      # Structure -> Problem
+
+
+def problem_for(structure: "Structure") -> "Problem":
+    """One NLP per structure, built on first use and cached for the process."""
+    if structure not in _PROBLEMS:
+        _PROBLEMS[structure] = Problem(structure)
+    return _PROBLEMS[structure]
+
+
 def _slices(blocks) -> tuple[dict, int]:
     """{name: slice} for consecutive blocks [(name, size), ...], and the total size."""
     out, off = {}, 0
@@ -289,7 +299,7 @@ class Problem:
             alpha_nodes=alpha_nodes.copy(), tension=tension, energies=energies, tip_curvature=tip_h,
             tip_height=float(w[0]), edge_radius=float(X[-1, -1]), load_multiplier=load_mult,
             load_displacement=load_disp, kkt_residual=kkt_residual, degree=d, w=w, lam_g=lam_g,
-            lam_x=lam_x)
+            lam_x=lam_x, p=np.array(p, dtype=float), structure=st)
 
     def _tension_and_load(self, lam_g, alpha_nodes, X, Y, p, out):
         """(tension field, load multiplier, load displacement): the area multipliers plus the

@@ -42,10 +42,13 @@ class Solution:
     load_displacement: Optional[float]
     kkt_residual: float
     degree: int
-    # raw NLP data for warm starts
+    # raw NLP data: warm starts, and what a step record keeps (everything above follows from
+    # these and the structure through Problem.read)
     w: np.ndarray = field(repr=False)
     lam_g: np.ndarray = field(repr=False)
     lam_x: np.ndarray = field(repr=False)
+    p: np.ndarray = field(repr=False)            # the NLP parameters it was solved with
+    structure: object = field(repr=False)        # the Structure of its NLP
 
     @property
     def success(self) -> bool:
