@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Optional
 
+from .io.atomic import WriteFailed, reason
 from .model import config as cfgmod
 from .model.scene import Scene
 from .result import Equilibrium, Fold, Run
@@ -71,28 +72,42 @@ def scan(config, set: Optional[dict] = None, out=None, *, resume: bool = False, 
             return _finished_run(sc, writer, out)
     drv = driver_class(sc.get("scan.method"))(sc, writer=writer, progress=progress)
     t0 = time.perf_counter()
-    status = "finished"
+    status, failure = "finished", ""
     try:
         drv.run()
     except KeyboardInterrupt:
         status = "interrupted"
+    except WriteFailed as exc:            # a full disk: the records written so far are whole
+        status, failure = "write failed", f"{exc.strerror}; free space, then continue with --resume"
     if status == "finished" and drv.stopped_by:
         status = "stopped"
-    if drv.steps and not any(s.solution.converged for s in drv.steps):
+    if status in ("finished", "stopped") and not any(s.solution.converged for s in drv.steps):
         status = "no solution"
-    if writer is not None:
-        if drv.stopped_by:
-            writer.events.append(f"stopped: {drv.stopped_by}")
-        writer.flush(final=True, status="interrupted" if status == "interrupted" else "finished")
-    wall = time.perf_counter() - t0
     made = []
-    if writer is not None and plots:
+    if writer is not None and status != "write failed":
+        try:
+            _finish_writing(writer, drv, status, out, plots)
+            made = writer.meta.get("plots", [])
+        except WriteFailed as exc:
+            status, failure = "write failed", f"{exc.strerror}; free space, then continue with --resume"
+    return _run(sc, drv, writer, out, status, time.perf_counter() - t0, made, failure)
+
+
+def _finish_writing(writer, drv, status, out, plots) -> None:
+    """The final run.json (and the plots, unless nothing converged)."""
+    if drv.stopped_by:
+        writer.events.append(f"stopped: {drv.stopped_by}")
+    writer.flush(final=True, status="interrupted" if status == "interrupted" else "finished")
+    if plots and status != "no solution":
         from .io.plots import plot_run
-        made = plot_run(out)
-    return _run(sc, drv, writer, out, status, wall, made)
+        try:
+            paths = plot_run(out)
+        except OSError as exc:
+            raise WriteFailed(exc.errno, f"writing the plots in {out} failed: {reason(exc)}") from exc
+        writer.record_plots(paths)
 
 
-def _run(sc, drv, writer, out, status, wall, plots) -> Run:
+def _run(sc, drv, writer, out, status, wall, plots, failure="") -> Run:
     from .io.rows import solution_row
     steps = drv.steps
     if writer is not None:
@@ -107,12 +122,13 @@ def _run(sc, drv, writer, out, status, wall, plots) -> Run:
     eqs = [Equilibrium.from_solution(st.scene, st.solution, k, st.value, st.flag, st.branch)
            for k, st in enumerate(steps)]
     n_ok = sum(e.success for e in eqs)
-    message = f"{n_ok}/{len(eqs)} solutions converged" + (f"; stopped: {drv.stopped_by}" if drv.stopped_by else "")
+    message = (f"{n_ok}/{len(eqs)} solutions converged" + (f"; stopped: {drv.stopped_by}" if drv.stopped_by else "")
+               + (f"; {failure}" if failure else ""))
     from .result import SUCCESS
     return Run(success=SUCCESS[status], status=status, message=message, rows=rows, equilibria=eqs,
                folds=list(drv.folds), stopped_by=drv.stopped_by, config=sc.cfg, out=out, wall_seconds=wall,
                events=list(writer.events) if writer is not None else [],
-               barriers=list(getattr(drv, "barriers", [])), plots=list(plots))
+               barriers=list(getattr(drv, "barriers", [])), plots=[out / p for p in plots] if out else [])
 
 
 def _finished_run(sc, writer, out) -> Run:

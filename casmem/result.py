@@ -20,7 +20,8 @@ import numpy as np
 
 # status words -> success
 SUCCESS = {"ok": True, "acceptable": True, "failed": False,                  # one solve
-           "finished": True, "stopped": True, "interrupted": False, "no solution": False}   # a run
+           "finished": True, "stopped": True, "interrupted": False, "no solution": False,   # a run
+           "write failed": False}
 
 
 @dataclass(frozen=True)
@@ -138,7 +139,8 @@ class Run:
     """A scan: its summary rows, its equilibria and folds, and how it ended.
 
     status: finished (the scan's last value), stopped (a stop rule fired, e.g. the neck),
-    interrupted (Ctrl-C; the finished steps are kept), no solution (nothing converged).
+    interrupted (Ctrl-C; the finished steps are kept), no solution (nothing converged), write
+    failed (e.g. a full disk; the steps recorded before stay whole, --resume continues).
     """
     success: bool
     status: str

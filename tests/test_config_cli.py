@@ -85,9 +85,10 @@ def test_failed_solve_is_recorded_as_data(tmp_path):
     cfg = {"name": "starved", "coat": {"area": 5000},
            "scan": {"parameter": "coat.area", "start": 5000, "stop": 6000, "steps": 2},
            "mesh": {"intervals": 40}, "solver": {"max_iter": 1, "max_halvings": 0}}
-    code, rows, meta, out = _run(tmp_path, cfg, "--no-plots")
-    assert code == 0
+    code, rows, meta, out = _run(tmp_path, cfg)
+    assert code == 3                                   # nothing converged: its own exit code
     assert rows and all(r["status"] == "failed" for r in rows)
+    assert not list(out.glob("*.png"))                 # and no empty plots
     assert all("IPOPT" in r["message"] or "flat start" in r["message"] for r in rows)
 
 

@@ -11,7 +11,7 @@ BASE = {"membrane.tension": 0.02, "coat.area": 17593.0, "mesh.intervals": 80}
 @pytest.mark.parametrize("kind", ["coat_pull", "tip_pull", "collar_pinch"])
 def test_multiplier_is_energy_derivative(kind):
     """F = -dE*/dt (t the conjugate displacement), by central differences of E*."""
-    sc = make_scene(**BASE, **{"load.type": kind, "load.control": "displacement"})
+    sc = make_scene(**BASE, **{"load.type": kind, "load.control": "displacement", "load.value": 0.0})
     sv = SceneSolver(sc)
     free = sv.free_start(sc)
     assert free.converged and abs(free.load_multiplier) < 1e-6
@@ -30,7 +30,7 @@ def test_multiplier_is_energy_derivative(kind):
 
 def test_work_integral_equals_energy_change():
     """int F dt along a pulling curve = E*(end) - E*(start) (trapezoid, error ~ h^2)."""
-    sc = make_scene(**BASE, **{"load.type": "coat_pull", "load.control": "displacement"})
+    sc = make_scene(**BASE, **{"load.type": "coat_pull", "load.control": "displacement", "load.value": 0.0})
     sv = SceneSolver(sc)
     free = sv.free_start(sc)
     ts = free.load_displacement + np.linspace(0.0, -1.0, 41)
@@ -66,7 +66,7 @@ def test_multiplier_is_first_integral_force(kind):
     from casmem.verify.bvp import first_integral_residual
     from casmem.model.physics import area_to_alpha, coat_switch
     from casmem.verify.bvp import guess_from_solution
-    sc = make_scene(**{**BASE, "mesh.intervals": 160, "load.type": kind, "load.control": "displacement"})
+    sc = make_scene(**{**BASE, "mesh.intervals": 160, "load.type": kind, "load.control": "displacement", "load.value": 0.0})
     sv = SceneSolver(sc)
     free = sv.free_start(sc)
     sol = sv.solve(sc, free, load_target=free.load_displacement + (-0.05 if kind == "collar_pinch" else -0.5))

@@ -222,7 +222,7 @@ def test_scan_with_equal_ends(par, steps, data):
     v = data.draw(floats(lo, hi).filter(lambda x: (x != lo or not spec.open_lo) and (x != hi or not spec.open_hi)))
     flat = {"scan.parameter": par, "scan.start": v, "scan.stop": v, "scan.steps": steps}
     if par.startswith("load."):
-        flat["load.type"] = "collar_pinch" if "band" in par else "tip_pull"
+        flat["load.type"], flat["load.value"] = ("collar_pinch" if "band" in par else "tip_pull"), 0.0
     msg = rejects(nested(flat), ["scan.stop", "scan.start", par, "scan.parameter", "coat.area", "load.band_width",
                                  "load.band_start"])
     assert msg  # named; the equal-ends check or a geometric one fired first
@@ -239,7 +239,7 @@ def test_scan_end_outside_the_range_of_its_key(par, end, data):
     other = "stop" if end == "start" else "start"
     flat = {"scan.parameter": par, f"scan.{other}": good_value(spec), f"scan.{end}": value}
     if par.startswith("load."):
-        flat["load.type"] = "tip_pull"
+        flat["load.type"], flat["load.value"] = "tip_pull", 0.0
     msg = rejects(nested(flat), [par, f"scan.{end}", "coat.area"])
     if msg.startswith(par):
         assert f"scan.{end}" in msg               # which end is bad is said too
@@ -259,7 +259,7 @@ def test_scan_without_a_parameter_or_without_an_end(which, par):
     else:
         flat = {"scan.parameter": par, f"scan.{which}": good_value(SCHEMA[par])}
         if par.startswith("load."):
-            flat["load.type"] = "tip_pull"
+            flat["load.type"], flat["load.value"] = "tip_pull", 0.0
         rejects(nested(flat), ["scan.start", "scan.stop"])
 
 
@@ -420,7 +420,7 @@ def value_for(key, spec, draw):
 @st.composite
 def valid_configs(draw):
     flat = {}
-    skip = {"coat.area", "load.band_start", "load.band_width", "load.type", "load.control", "output.dir"}
+    skip = {"coat.area", "output.dir"} | {k for k in SCHEMA if k.startswith("load.")}   # load keys need a type
     skip |= {k for k in SCHEMA if k.startswith("scan.") and k not in ("scan.steps", "scan.spacing", "scan.method",
                                                                        "scan.stop_when.neck_radius_below")}
     for key, spec in SCHEMA.items():
@@ -438,6 +438,7 @@ def valid_configs(draw):
     if load is not None:
         flat["load.type"] = load
         flat["load.control"] = draw(st.sampled_from(SCHEMA["load.control"].choices))
+        flat["load.value"] = value_for("load.value", SCHEMA["load.value"], draw)
         if load == "collar_pinch":
             start = None if draw(st.booleans()) else coat * draw(floats(0.5, 1.0))
             flat["load.band_start"] = start
@@ -517,7 +518,9 @@ def test_a_few_valid_configs_run_to_a_status(raw):
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "c.yaml"
         p.write_text(yaml.safe_dump(cfg))
-        assert main(["run", str(p), "--out", str(Path(d) / "o"), "--quiet", "--no-plots"]) == 0
+        code = main(["run", str(p), "--out", str(Path(d) / "o"), "--quiet", "--no-plots"])
         rows = list(csv.DictReader(open(Path(d) / "o" / "summary.csv")))
         assert rows and all(r["status"] in ("ok", "acceptable", "failed") and r["message"] for r in rows)
+        # exit 0, or 3 when nothing converged (a status for every row, never a crash)
+        assert code == (3 if all(r["status"] == "failed" for r in rows) else 0)
         assert json.loads((Path(d) / "o" / "run.json").read_text())["status"] == "finished"

@@ -188,10 +188,10 @@ def test_resume_keeps_the_consecutive_failure_count(tmp_path):
     cfg = dict(SCENE, solver={"max_iter": 1, "max_halvings": 0},
                scan={"parameter": "coat.area", "start": 5000, "stop": 6000, "steps": 6})
     p = write_cfg(tmp_path, cfg)
-    assert run(p, tmp_path / "ref") == 0
+    assert run(p, tmp_path / "ref") == 3              # nothing converged: exit 3
     assert [r["status"] for r in table(tmp_path / "ref")] == ["failed"] * 3
     out = copy_killed_after(tmp_path / "ref", tmp_path / "out", 2)
-    assert run(p, out, "--resume") == 0
+    assert run(p, out, "--resume") == 3
     assert table(out) == table(tmp_path / "ref")
     assert json.loads((out / "run.json").read_text())["events"][-1].startswith("stopped: 3 consecutive")
 

@@ -19,7 +19,7 @@ def bvp_of(scene, sol, tol=1e-8):
     guess = dict(alpha=a, x=sol.x[keep], y=sol.y[keep], psi=sol.psi[keep], h=sol.h[keep],
                  lam=np.interp(a, sol.alpha_nodes[1:], sol.tension))
     r = solve_shape_bvp(scene.dimensionless(), guess, edge="natural", tol=tol, max_nodes=100000)
-    assert r.status == 0, r.message
+    assert r.success, r.message
     return r
 
 

@@ -25,13 +25,23 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+# exit codes
+OK, FAR_OFF, BAD_INPUT, NO_SOLUTION, WRITE_FAILED, INTERRUPTED = 0, 1, 2, 3, 4, 130
+RUN_EXIT = {"finished": OK, "stopped": OK, "no solution": NO_SOLUTION, "write failed": WRITE_FAILED,
+            "interrupted": INTERRUPTED}
+
+
 def main(argv=None) -> int:
+    from ..io.atomic import OutputError
     args = parser().parse_args(argv)
     try:
         return args.func(args)
+    except OutputError as exc:
+        print(f"casmem: output error: {exc}", file=sys.stderr)
+        return BAD_INPUT
     except cfgmod.ConfigError as exc:
         print(f"casmem: config error: {exc}", file=sys.stderr)
-        return 2
+        return BAD_INPUT
     except KeyboardInterrupt:   # before or after the scan loop (which handles its own)
         print("\ncasmem: interrupted", file=sys.stderr)
         return 130

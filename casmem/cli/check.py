@@ -26,12 +26,17 @@ def add_parser(sub) -> None:
 
 def main(args) -> int:
     """Returns the exit code (0 all consistent, 1 something far off or unchecked, 2 bad input)."""
+    from ..io.atomic import WriteFailed
     from ..verify.report import CheckError
+    from . import BAD_INPUT, WRITE_FAILED
     try:
         return _main(args)
     except CheckError as exc:
         print(f"casmem check: error: {exc}", file=sys.stderr)
-        return 2
+        return BAD_INPUT
+    except WriteFailed as exc:
+        print(f"casmem check: {exc.strerror}; the solutions checked are printed above", file=sys.stderr)
+        return WRITE_FAILED
 
 
 def _main(args) -> int:

@@ -32,6 +32,10 @@ def main(args) -> int:
         return 0
     if res.status == "interrupted":
         print(f"\ninterrupted: every finished step is kept in {out}; continue with --resume", file=sys.stderr)
+    elif res.status == "write failed":
+        print(f"casmem: {res.message}", file=sys.stderr)
+    elif res.status == "no solution":
+        print(f"casmem: no solution converged, so no plots were written; see the messages below", file=sys.stderr)
     solve = sum(e.seconds for e in res.equilibria)
     print(f"{name}: {res.converged}/{len(res.equilibria)} solutions converged in {res.wall_seconds:.2f} s "
           f"(IPOPT {solve:.2f} s) -> {out}")
@@ -50,4 +54,5 @@ def main(args) -> int:
             print(f"  failed at {e.value}: {e.message}")
     if res.plots:
         print("  plots: " + ", ".join(p.name for p in res.plots))
-    return 130 if res.status == "interrupted" else 0
+    from . import RUN_EXIT
+    return RUN_EXIT[res.status]

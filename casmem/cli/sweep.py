@@ -26,4 +26,5 @@ def main(args) -> int:
         ov["sweep.backend"] = args.backend
     res = api.sweep(args.config, ov, args.out, retry_failed=args.retry_failed, plots=not args.no_plots)
     print(main_summary(res))
-    return 0 if res.status == "finished" else 130
+    from . import INTERRUPTED, OK, WRITE_FAILED
+    return {"finished": OK, "write failed": WRITE_FAILED}.get(res.status, INTERRUPTED)

@@ -16,7 +16,7 @@ from ..model.energy import ENERGY_CONVENTION
 from ..model.physics import R0_NM
 from ..model.scene import Scene
 from ..transcription.solution import Solution
-from .atomic import atomic_write, remove_temp_files
+from .atomic import WriteFailed, atomic_write, prepare_dir, reason, remove_temp_files
 from .provenance import SIGN_CONVENTIONS, UNITS, json_default, versions
 from .records import CHECKPOINT_FORMAT, config_differences, load_records, solution_arrays
 from .rows import csv_line, profile_arrays
@@ -87,14 +87,32 @@ class RunWriter:
     # --- start / resume ---------------------------------------------------------
     def _start_fresh(self) -> None:
         """A new run id goes into run.json before any old checkpoint is removed, so a
-        kill in between can never let a later resume mix two runs' steps."""
-        self.dir.mkdir(parents=True, exist_ok=True)
+        kill in between can never let a later resume mix two runs' steps. Files derived from
+        an earlier run in the directory (its plots, check.csv/json) go too."""
+        prepare_dir(self.dir)
+        stale = self._derived_files()
         self.meta["run_id"] = uuid.uuid4().hex
         self.flush()
-        for p in list(self.ckpt_dir.glob("step_*.npz")) + [self.dir / "profiles.npz"]:
+        for p in list(self.ckpt_dir.glob("step_*.npz")) + [self.dir / "profiles.npz"] + stale:
             p.unlink(missing_ok=True)
         remove_temp_files(self.dir)
         remove_temp_files(self.ckpt_dir)
+
+    DERIVED = ("check.csv", "check.json")   # written into a run directory by `casmem check`
+
+    def _derived_files(self) -> list:
+        """The plots an earlier run here recorded in its run.json, and the check reports."""
+        try:
+            old = json.loads((self.dir / "run.json").read_text())
+            plots = [self.dir / Path(n).name for n in old.get("plots", [])]
+        except (OSError, ValueError, AttributeError, TypeError):
+            plots = []
+        return plots + [self.dir / n for n in self.DERIVED]
+
+    def record_plots(self, paths) -> None:
+        """Remember the plots written for this run (a later fresh run removes them)."""
+        self.meta["plots"] = [Path(p).name for p in paths]
+        self.flush(final=True, status=self._status)
 
     def _load_previous(self) -> None:
         hint = f"use a new --out DIR, or drop --resume to start over in {self.dir}"
@@ -136,6 +154,7 @@ class RunWriter:
         self.notice = (f"--resume: {n} finished step{'s' if n != 1 else ''} reloaded from {self.dir}"
                        + ("" if not changed else f" (note: {self.events[-1]})"))
         if not self.already_finished:
+            prepare_dir(self.dir)
             self.events.append(f"resumed after {n} finished steps")
 
     # --- per step ---------------------------------------------------------------
@@ -175,10 +194,14 @@ class RunWriter:
         self._write_npz(row["step"], arrays)
 
     def _write_npz(self, step: int, arrays: dict) -> None:
-        self.ckpt_dir.mkdir(parents=True, exist_ok=True)
         b = io.BytesIO()
         np.savez_compressed(b, **arrays)
-        atomic_write(self.ckpt_dir / f"step_{step:05d}.npz", b.getvalue())
+        try:
+            self.ckpt_dir.mkdir(parents=True, exist_ok=True)
+            atomic_write(self.ckpt_dir / f"step_{step:05d}.npz", b.getvalue())
+        except OSError as exc:
+            raise WriteFailed(exc.errno, f"writing the record of step {step} in {self.ckpt_dir} failed: "
+                                         f"{reason(exc)}") from exc
 
     def _summary_csv(self) -> str:
         """summary.csv text; rows are only appended, so each is formatted once."""
@@ -187,7 +210,17 @@ class RunWriter:
         return "".join(lines)
 
     def flush(self, final: bool = False, status: str = "running", profiles: bool = True) -> None:
-        self.dir.mkdir(parents=True, exist_ok=True)
+        """Rewrite summary.csv, run.json (and profiles.npz); an OSError (a full disk) becomes
+        WriteFailed, and every file keeps its last complete version."""
+        try:
+            self._flush(final, status, profiles)
+        except OSError as exc:
+            raise WriteFailed(exc.errno, f"writing {self.dir} failed: {reason(exc)}") from exc
+        self._status = status
+
+    _status = "running"
+
+    def _flush(self, final: bool, status: str, profiles: bool) -> None:
         atomic_write(self.dir / "summary.csv", self._summary_csv().encode(), durable=final)
         if self.profiles and (profiles or final):
             arrays = {"step": np.array([p["step"] for p in self.profiles])}

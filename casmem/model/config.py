@@ -218,7 +218,26 @@ def resolve(raw: Optional[dict], overrides: Optional[dict] = None) -> dict:
     for key, spec in SCHEMA.items():
         res[key] = _coerce(key, spec, flat.get(key, copy.deepcopy(spec.default)))
     _cross_check(res)
+    _check_given(res, set(flat))
     return _nest(res)
+
+
+def _check_given(c: dict, given: set) -> None:
+    """Settings that would otherwise be ignored or silently defaulted."""
+    load_keys = [k for k in SCHEMA if k.startswith("load.") and k != "load.type"]
+    if c["load.type"] is None:
+        set_keys = [k for k in load_keys if c[k] != SCHEMA[k].default]
+        if set_keys:
+            raise ConfigError(f"{set_keys[0]}: set, but load.type is null, so no load is applied; name the "
+                              f"load (load.type: {', '.join(LOAD_TYPES)}) or remove the load settings")
+    elif "load.value" not in given:
+        raise ConfigError(f"load.value: required with load.type {c['load.type']} (what load.control "
+                          f"{c['load.control']} prescribes: nm for displacement and tip_depth, 1/nm for "
+                          f"tip_curvature); without it the load would hold its displacement at 0")
+    if c["scan.parameter"] is not None and c["scan.steps"] == 1 and c["scan.stop"] != c["scan.start"]:
+        raise ConfigError(f"scan.steps: 1 solves only scan.start ({c['scan.start']:g}), so scan.stop "
+                          f"({c['scan.stop']:g}) would be ignored; use scan.steps >= 2, or set scan.stop "
+                          f"equal to scan.start")
 
 
 def _cross_check(c: dict) -> None:
@@ -307,7 +326,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     if not key:
         raise ConfigError(f"--set {text!r}: no key before '='; expected key=value, e.g. membrane.tension=0.02")
     try:
-        value = yaml.safe_load(val)
+        value = yaml.load(val, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{key}: cannot parse {val!r}: {exc}") from None
     return key, value
@@ -328,11 +347,26 @@ def load(config, overrides: Optional[dict] = None) -> dict:
     return resolve(read_yaml(config), overrides)
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """YAML's safe loader, but a key given twice in one mapping is an error (YAML keeps the
+    last one silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"the key {key!r} is given twice in one mapping", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
 def read_yaml(path) -> dict:
     """A config file's raw mapping (not yet validated)."""
     try:
         with open(path, encoding="utf-8") as f:
-            raw = yaml.safe_load(f)
+            raw = yaml.load(f, Loader=_UniqueKeyLoader)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such config file") from None
     except yaml.YAMLError as exc:

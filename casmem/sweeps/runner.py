@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
+from ..io.atomic import prepare_dir, reason
 from ..model import config as cfgmod
 from ..model.physics import vesiculation_number
 from .classify import CLASSES, SIGNIFICANT_JUMP, counts, summarize, ves_check
@@ -182,7 +183,7 @@ def run_sweep(cfg: dict, out, workers: Optional[int] = None, backend: Optional[s
     cases = plan(cfg, out, overrides)          # ConfigError before any solve
     workers = cfg["sweep"]["workers"] if workers is None else workers
     backend = cfg["sweep"]["backend"] if backend == "config" else backend
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_dir(out)                           # OutputError before any solve
     records, todo = {}, []
     for c in cases:
         rec = load_record(c)
@@ -206,15 +207,24 @@ def run_sweep(cfg: dict, out, workers: Optional[int] = None, backend: Optional[s
     except KeyboardInterrupt:
         status = "interrupted"
         log(f"interrupted: {computed} case(s) finished in this run are kept; rerun to finish the rest")
+    except OSError as exc:      # a full disk in a case or the table: what is written stays whole
+        status = "write failed"
+        log(f"casmem sweep: writing in {out} failed ({reason(exc)}): {computed} case(s) finished in this "
+            f"run are kept; free space and rerun to finish the rest")
     wall = time.perf_counter() - t0
     recs = _ordered(cases, records)
-    write_table(out, recs)
-    write_provenance(out, cfg, recs, dict(started=started, wall_seconds=wall, computed=computed,
-                                          skipped=skipped, workers=workers, backend=backend, status=status))
     made = []
-    if plots and recs:
-        from ..sweeps.plots import plot_sweep
-        made = plot_sweep(out, cfg, recs)
+    try:
+        write_table(out, recs)
+        write_provenance(out, cfg, recs, dict(started=started, wall_seconds=wall, computed=computed,
+                                              skipped=skipped, workers=workers, backend=backend, status=status))
+        if plots and recs:
+            from ..sweeps.plots import plot_sweep
+            made = plot_sweep(out, cfg, recs)
+    except OSError as exc:
+        if status != "write failed":
+            log(f"casmem sweep: writing in {out} failed ({reason(exc)}); free space and rerun")
+        status = "write failed"
     return SweepResult(out, recs, computed, skipped, wall, status, made)
 
 

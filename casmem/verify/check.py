@@ -357,6 +357,21 @@ def format_row(row, header=False) -> str:
 
 
 # ============================================================================ the check
+def check_tolerances(tol, max_nodes) -> None:
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and 0 < tol < 1):
+        raise CheckError(f"--bvp-tol {tol!r}: expected a tolerance in (0, 1), e.g. 1e-8")
+    if not (isinstance(max_nodes, int) and max_nodes >= 10):
+        raise CheckError(f"--bvp-max-nodes {max_nodes!r}: expected an integer >= 10, e.g. 50000")
+
+
+def writable_report(out, default_dir: Path, stem: str = "check"):
+    """(csv, json) paths of the report, checked writable before any solve (OutputError)."""
+    from ..io.atomic import prepare_dir
+    csv_p, json_p = out_paths(out, default_dir, stem)
+    prepare_dir(csv_p.parent, "--out" if out else "the report directory")
+    return csv_p, json_p
+
+
 @dataclass(frozen=True)
 class CheckReport:
     """What `casmem check` found: one row per solution (RUN_COLUMNS or EXTERNAL_COLUMNS).
@@ -397,6 +412,7 @@ def check_target(target, steps=None, every=None, edge="natural", overrides=None,
     from ..model import config as cfgmod
     say = log or (lambda *a: None)
     target = Path(target)
+    check_tolerances(tol, max_nodes)
     if steps is not None and every is not None:
         raise CheckError("give --steps or --every, not both")
     if not target.exists():
@@ -411,6 +427,7 @@ def check_target(target, steps=None, every=None, edge="natural", overrides=None,
         meta, base, ckpts = load_run(target)
         pick = select_steps(list(ckpts), steps, every)
         config, default_dir = meta.get("config"), target
+        csv_p, json_p = writable_report(out, target)
         items = (rebuild(base, ckpts[k]) for k in pick)
         say(f"checking {len(pick)} of {len(ckpts)} steps of {target} against the shape equations "
             f"(solve_bvp tol {tol:g}, edge {edge})")
@@ -419,10 +436,10 @@ def check_target(target, steps=None, every=None, edge="natural", overrides=None,
         config = scene.cfg
         d = scene.get("output.dir")
         default_dir = Path(d) if d else Path("results") / cfgmod.slug(scene.get("name"))
+        csv_p, json_p = writable_report(out, default_dir)
         say(f"solving {target} ...")
         items = items_from_config(scene, steps, every)
         say(f"checking {len(items)} solutions against the shape equations (solve_bvp tol {tol:g}, edge {edge})")
-    csv_p, json_p = out_paths(out, default_dir)
     say(format_row({}, header=True))
     rows = []
     for item in items:
@@ -449,6 +466,9 @@ def check_external(target, external, steps=None, at=None, noise=None, overrides=
     from ..model import config as cfgmod
     target, ext = Path(target), Path(external)
     data = read_meridian_csv(ext)             # bad CSV: CheckError before any solve
+    if noise is not None and not (math.isfinite(noise) and noise >= 0):
+        raise CheckError(f"--noise {noise!r}: expected a noise level >= 0 (nm)")
+    csv_p, json_p = writable_report(out, ext.parent, ext.stem + ".check")
     if is_run_dir(target) and overrides:
         raise CheckError("--set applies to a config; a run directory is checked with its own config")
     if is_run_dir(target):
@@ -471,7 +491,6 @@ def check_external(target, external, steps=None, at=None, noise=None, overrides=
         if at is not None and scene.get("scan.parameter") is not None:
             scene = scene.with_value(scene.get("scan.parameter"), at)
     row = external_check(ext, scene, sol, msg, noise=noise, data=data)
-    csv_p, json_p = out_paths(out, ext.parent, ext.stem + ".check")
     write_report([row], EXTERNAL_COLUMNS, provenance(
         kind="external", target=str(target), external=str(ext), at=at, config=config,
         thresholds=EXTERNAL_THRESHOLDS, method=METHOD), csv_p, json_p)

@@ -36,17 +36,20 @@ def out_paths(out, default_dir: Path, stem: str = "check"):
 
 
 def write_report(rows: list, columns: list, meta: dict, csv_path: Path, json_path: Path) -> None:
-    """The rows (their `columns`) as CSV, and with `meta` as JSON."""
-    from ..io.atomic import atomic_write
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    """The rows (their `columns`) as CSV, and with `meta` as JSON (WriteFailed on an OSError)."""
+    from ..io.atomic import WriteFailed, atomic_write, reason
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n", extrasaction="ignore")
     w.writeheader()
     for r in rows:
         w.writerow({k: _fmt(r.get(k, "")) for k in columns})
-    atomic_write(csv_path, buf.getvalue().encode())
     doc = dict(meta, rows=[{k: _fmt(r.get(k, "")) for k in columns} for r in rows])
-    atomic_write(json_path, json.dumps(doc, indent=1, default=str).encode())
+    try:
+        csv_path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(csv_path, buf.getvalue().encode())
+        atomic_write(json_path, json.dumps(doc, indent=1, default=str).encode())
+    except OSError as exc:
+        raise WriteFailed(exc.errno, f"writing {csv_path} failed: {reason(exc)}") from exc
 
 
 def provenance(**extra) -> dict:
