@@ -61,11 +61,14 @@ def scan(config, set: Optional[dict] = None, out=None, *, resume: bool = False, 
     """
     from .solvers import driver_class
     sc = scene(config, set)
+    for n in sc.notes():
+        (notice or (lambda t: None))(f"note: {n}")
     writer = None
     if out is not None:
         from .io.rundir import RunWriter
         out = output_dir(sc.cfg, None if out is True else out)
         writer = RunWriter(out, sc, sc.structure(), resume=resume)
+        writer.meta["notes"] = sc.notes()
         if writer.notice and notice is not None:
             notice(writer.notice)
         if writer.already_finished:

@@ -58,6 +58,8 @@ def solution_row(scene: Scene, sol: Solution, step: int, scan_value, flag: str =
         if sol.load_multiplier is not None:
             row["force_pN"] = force_pN(scene, sol)
             row["load_displacement_nm"] = sol.load_displacement * R0
+    if scene.get("load.type") is not None:     # what load.control prescribes (nm, or 1/nm for tip_curvature)
+        row["load_target"] = scene.get("load.value")
     return {k: row.get(k, "") for k in SUMMARY_COLUMNS}
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from ..model import config as cfgmod
 from ..transcription.mesh import MeshSpec
 from ..transcription.nlp import Structure
-from ..model.physics import Dimensionless, R0_NM, KBT_PN_NM, area_to_alpha
+from ..model.physics import Dimensionless, R0_NM, KBT_PN_NM, area_to_alpha, coat_switch
 
 BOLTZMANN_PN_NM_PER_K = 1.380649e-2
 
@@ -42,6 +42,28 @@ class Scene:
     def band(self) -> tuple[float, float]:
         """Collar band (nm^2 of material area)."""
         return cfgmod.collar_band(self.get)
+
+    def notes(self) -> list[str]:
+        """Advice on settings that are valid but probably not what was meant (printed by
+        `casmem run`, kept in run.json)."""
+        out = []
+        coat_acts = self.get("coat.spontaneous_curvature") != 0.0 or self.k_coat != self.k_bare
+        par = self.get("scan.parameter")
+        areas = [self.get("coat.area")]
+        if par == "coat.area":
+            areas = [self.get("scan.start"), self.get("scan.stop")]
+        gamma = self.get("coat.edge_sharpness")
+        if par == "coat.edge_sharpness":
+            gamma = min(self.get("scan.start"), self.get("scan.stop"))
+        smallest = min(a for a in areas)
+        s_pole = float(coat_switch(0.0, area_to_alpha(smallest), gamma)) if smallest > 0 else 0.0
+        if coat_acts and smallest > 0 and s_pole < 0.99:
+            width = 2.0 * math.pi * R0_NM ** 2 * 2.0 / gamma
+            out.append(f"coat.area: a {smallest:g} nm^2 coat is not much larger than its tanh edge "
+                       f"(coat.edge_sharpness {gamma:g}: about {width:.0f} nm^2 wide), so the coat reaches "
+                       f"only {100 * s_pole:.0f}% of coat.spontaneous_curvature (and coat.bending_rigidity) "
+                       f"at the pole; raise coat.edge_sharpness or coat.area if that is not meant")
+        return out
 
     def with_value(self, key: str, value: float) -> "Scene":
         cfg = copy.deepcopy(self.cfg)

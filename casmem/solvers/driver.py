@@ -82,7 +82,8 @@ class Interrupts:
 class Progress:
     """A progress bar (tqdm, shown after 2 s on a terminal); a no-op when disabled or absent."""
 
-    def __init__(self, enabled: bool, label: str, total=None, initial: int = 0, unit: str = "step"):
+    def __init__(self, enabled: bool, label: str, total=None, initial: int = 0, unit: str = "step",
+                 file=None):
         self.bar = None
         if not enabled:
             return
@@ -90,8 +91,9 @@ class Progress:
             from tqdm import tqdm
         except ImportError:      # progress is a nicety, never a failure
             return
-        self.bar = tqdm(total=total, initial=initial, delay=2.0, disable=None, unit=unit,
-                        dynamic_ncols=True, desc=label)
+        # the whole label; on a terminal only (disable=None), unless a file is given
+        self.bar = tqdm(total=total, initial=initial, delay=0.0 if file else 2.0, unit=unit,
+                        disable=False if file else None, file=file, dynamic_ncols=file is None, desc=label)
 
     def update(self, note: str = "") -> None:
         if self.bar is not None:
