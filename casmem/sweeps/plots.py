@@ -5,9 +5,10 @@ import math
 from pathlib import Path
 
 import numpy as np
+from matplotlib.ticker import FuncFormatter
 
 from ..model.physics import c0_at_ves
-from ..io.plots import column, pyplot, read_summary
+from ..io.plots import SEPARATOR, column, describe, number, pyplot, read_summary, save, title
 
 STYLE = {  # the paper's colours (Fig. 5): blue closed, green snapthrough, red open
     "closed": dict(color="tab:blue", marker="o"),
@@ -19,10 +20,36 @@ STYLE = {  # the paper's colours (Fig. 5): blue closed, green snapthrough, red o
 
 def plot_sweep(out, cfg: dict, recs: list) -> list[Path]:
     out = Path(out)
-    return [p for p in (phase_diagram(out, cfg, recs), cusp(out, recs)) if p is not None]
+    if not recs:
+        return []
+    sub = sweep_subtitle(cfg, recs)
+    return [p for p in (phase_diagram(out, cfg, recs, sub), cusp(out, cfg, recs, sub)) if p is not None]
 
 
-def phase_diagram(out: Path, cfg: dict, recs: list) -> Path:
+def sweep_subtitle(cfg: dict, recs: list) -> str:
+    """What every case shares, as the cases ran: k (k_coat, p when they differ from k and 0),
+    the patch radii, how far the scan went, the C0 scaling and the neck stop."""
+    parts = [describe(cfg, "membrane.bending_rigidity", [r["bending_rigidity_pN_nm"] for r in recs])]
+    if cfg["coat"]["bending_rigidity"] not in (None, cfg["membrane"]["bending_rigidity"]):
+        parts.append(describe(cfg, "coat.bending_rigidity", [cfg["coat"]["bending_rigidity"]]))
+    if cfg["membrane"]["pressure"]:
+        parts.append(describe(cfg, "membrane.pressure", [cfg["membrane"]["pressure"]]))
+    radii = sorted({r["patch_radius_nm"] for r in recs})
+    parts.append(describe(cfg, "membrane.patch_radius", radii, note=""))
+    scan = cfg["scan"]
+    if scan["parameter"]:
+        stops = sorted({r["scan"]["stop"] for r in recs})
+        parts.append(describe(cfg, scan["parameter"], stops, note="by case").replace(" = ", " scanned up to ", 1))
+    if cfg["sweep"]["scale_with_c0"]:
+        parts.append(f"sizes scaled by $C_\\mathrm{{ref}}/C_0$ for $C_0 \\neq 0$ ($C_\\mathrm{{ref}}$ = "
+                     f"{number(cfg['coat']['spontaneous_curvature'])} 1/nm)")
+    neck = (scan.get("stop_when") or {}).get("neck_radius_below")
+    if neck:
+        parts.append(f"stop at a {number(neck)} nm neck")
+    return SEPARATOR.join(parts)
+
+
+def phase_diagram(out: Path, cfg: dict, recs: list, sub: str) -> Path:
     plt = pyplot()
     k = cfg["membrane"]["bending_rigidity"]
     fig, ax = plt.subplots(figsize=(8.0, 4.8), layout="constrained")
@@ -42,12 +69,9 @@ def phase_diagram(out: Path, cfg: dict, recs: list) -> Path:
     ax.set_ylim(c.min() - pad, c.max() + pad)
     ax.set_xlabel(r"edge tension $\lambda_0$ (pN/nm)")
     ax.set_ylabel(r"coat spontaneous curvature $C_0$ (1/nm)")
-    ax.set_title(f"coat growth: final shape (k = {k:g} pN nm)", fontsize=10)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    p = out / "phase_diagram.png"
-    fig.savefig(p, dpi=130)
-    plt.close(fig)
-    return p
+    head = title(fig, cfg.get("name", ""), "final shape of each coat-growth case", sub)
+    return save(fig, out / "phase_diagram.png", head, sub)
 
 
 def _edges(v: np.ndarray, log: bool) -> np.ndarray:
@@ -59,7 +83,7 @@ def _edges(v: np.ndarray, log: bool) -> np.ndarray:
     return np.exp(e) if log else e
 
 
-def cusp(out: Path, recs: list):
+def cusp(out: Path, cfg: dict, recs: list, sub: str):
     """H(0)/C0 over (coat area, lambda0), one panel per nonzero C0; folds marked."""
     sel = [r for r in recs if r["spontaneous_curvature_per_nm"] != 0.0 and r["scan"]["parameter"] == "coat.area"]
     if not sel:
@@ -111,16 +135,12 @@ def cusp(out: Path, recs: list):
         ax.set_xlabel("coat area (nm$^2$)", fontsize=8)
         ax.set_ylabel(r"$\lambda_0$ (pN/nm)", fontsize=8)
         ax.tick_params(labelsize=7)
-        ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 3))
-        ax.xaxis.get_offset_text().set_fontsize(7)
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
     for ax in list(axes.flat)[len(panels):]:
         ax.axis("off")
     if mesh is not None:
         cb = fig.colorbar(mesh, ax=axes.ravel().tolist(), shrink=0.8)
         cb.set_label("H(0) / C0 (tip curvature)")
-    fig.suptitle("cusp surface: tip curvature over coat area and tension "
-                 "(white star: fold; black bar: neck closed; blank: past the stop)", fontsize=9)
-    p = out / "cusp.png"
-    fig.savefig(p, dpi=130)
-    plt.close(fig)
-    return p
+    head = title(fig, cfg.get("name", ""), "cusp surface, H(0)/C0 over coat area and tension "
+                 "(white star: fold; black bar: neck closed; blank: past the stop)", sub)
+    return save(fig, out / "cusp.png", head, sub)
