@@ -20,6 +20,7 @@ SUMMARY_COLUMNS = [
     # beyond the contract
     "pressure_pN_per_nm2", "coat_bending_rigidity_pN_nm", "patch_radius_nm",
     "load_displacement_nm", "load_target", "volume_nm3", "kkt_residual", "flag", "message",
+    "edge_condition", "edge_work_tension_pN_per_nm",
 ]
 
 
@@ -38,6 +39,7 @@ def solution_row(scene: Scene, sol: Solution, step: int, scan_value, flag: str =
         "pressure_pN_per_nm2": scene.get("membrane.pressure"),
         "coat_bending_rigidity_pN_nm": scene.k_coat,
         "patch_radius_nm": scene.get("membrane.patch_radius"),
+        "edge_condition": scene.get("membrane.edge_condition"),
         "branch": "stable" if ok else "",
         "status": sol.status,
         "iterations": sol.iterations,
@@ -53,6 +55,8 @@ def solution_row(scene: Scene, sol: Solution, step: int, scan_value, flag: str =
             "neck_radius_nm": "" if neck is None else neck * R0,
             "edge_radius_nm": sol.edge_radius * R0,
             "volume_nm3": sol.energies["volume"] * 2 * np.pi * R0 ** 3,
+            # lam_e, the edge-work coefficient minimized with (lambda0 for the natural edge)
+            "edge_work_tension_pN_per_nm": sol.lam_edge * dim.tension_unit_pN_per_nm,
         })
         row.update({f"energy_{k}_kBT": energy.to_kBT(sol.energies[k], dim, scene.kbt) for k in energy.TERMS})
         if sol.load_multiplier is not None:

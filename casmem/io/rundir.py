@@ -17,7 +17,7 @@ from ..model.physics import R0_NM
 from ..model.scene import Scene
 from ..transcription.solution import Solution
 from .atomic import WriteFailed, atomic_write, prepare_dir, reason, remove_temp_files
-from .provenance import SIGN_CONVENTIONS, UNITS, json_default, versions
+from .provenance import SIGN_CONVENTIONS, TENSION_FIELD, UNITS, json_default, versions
 from .records import CHECKPOINT_FORMAT, config_differences, load_records, solution_arrays
 from .rows import csv_line, profile_arrays
 
@@ -61,7 +61,9 @@ class RunWriter:
             "nondimensionalization": {"R0_nm": R0_NM, "k0_pN_nm": scene.k_bare,
                                       "alpha": "a / (2 pi R0^2)", "energy": "E / (2 pi k0)"},
             "structure": {k: getattr(structure, k) for k in ("intervals", "degree", "pressure", "rigidity", "load")},
-            "sign_conventions": SIGN_CONVENTIONS,
+            "sign_conventions": dict(SIGN_CONVENTIONS,
+                                     tension_field=TENSION_FIELD[scene.get("membrane.edge_condition")]),
+            "edge_condition": scene.get("membrane.edge_condition"),
             "branch": "stable: IPOPT converged to a local minimizer (plain continuation cannot sit on an unstable equilibrium)",
         }
         has_run = (self.dir / "run.json").exists() or any(self.ckpt_dir.glob("step_*.npz"))

@@ -52,6 +52,7 @@ SCHEMA: dict[str, Key] = {
     "membrane.tension": Key(float, 0.02, 0.0, 10.0, doc="edge tension lambda0 (pN/nm)"),
     "membrane.pressure": Key(float, 0.0, -1.0, 1.0, doc="pressure p (pN/nm^2); p > 0 pushes along +n, into the bud"),
     "membrane.patch_radius": Key(float, 400.0, 1.0, 1e4, doc="flat radius of the patch (nm); alpha_max = R^2 / (2 R0^2)"),
+    "membrane.edge_condition": Key(str, "natural", choices=("natural", "paper"), doc="natural: the energy's own, lambda(edge) = lambda0 + k H_edge^2; paper: lambda(edge) = lambda0 (the paper's BVP; a fixed point on the edge work, a few warm re-solves per step)"),
     "membrane.temperature": Key(float, None, 0.0, 1000.0, open_lo=True, nullable=True, doc="K; null: kBT = 4.114 pN nm"),
     "coat.area": Key(float, 10000.0, 0.0, None, doc="coat area (nm^2 of material area)"),
     "coat.spontaneous_curvature": Key(float, 0.02, -0.5, 0.5, doc="C0 (1/nm)"),

@@ -25,9 +25,14 @@ def bending_h2_density(k, h):
     return k * h ** 2
 
 
+def excess_area(alpha_max, x_edge):
+    """(A - pi R_edge^2) / (2 pi R0^2): the membrane area beyond the projected one."""
+    return alpha_max - 0.5 * x_edge ** 2
+
+
 def tension_work(lam0, alpha_max, x_edge):
     """lambda0 (A - pi R_edge^2) / (2 pi k0): the work against the edge tension."""
-    return lam0 * (alpha_max - 0.5 * x_edge ** 2)
+    return lam0 * excess_area(alpha_max, x_edge)
 
 
 def volume_density(x, sin_psi):

@@ -16,6 +16,22 @@ from ..transcription.solution import Solution
 
 _SOLVERS: dict = {}       # (Structure, IPOPT options) -> Ipopt
 NECK_CLOSED_NM = 0.5   # a narrower neck has closed: the model (a surface without self-contact) ends
+EDGE_RTOL = 1e-9       # paper edge: |lambda(edge) - lambda0| <= EDGE_RTOL lambda0 + EDGE_ATOL ends the
+EDGE_ATOL = 1e-13      # fixed point (dimensionless; IPOPT's tol 1e-10 leaves ~2e-10 lambda0 of noise)
+EDGE_MAX_ITER = 8
+
+
+def paper_edge(scene: Scene) -> bool:
+    return scene.get("membrane.edge_condition") == "paper"
+
+
+def edge_prediction(scene: Scene, warm: Optional[Solution] = None) -> float:
+    """lam_e for the first solve of a scene: lambda0 (natural edge); for the paper's, lambda0
+    minus warm's k h_edge^2 (what its natural condition added: T_edge - lam_e), else lambda0."""
+    lam0 = scene.dimensionless().lam0
+    if not paper_edge(scene) or warm is None or not warm.converged:
+        return lam0
+    return lam0 - (float(warm.tension[-1]) - warm.lam_edge)
 
 
 def checked(scene: Scene, sol: Solution, warm: Optional[Solution] = None) -> Solution:
@@ -68,10 +84,14 @@ class SceneSolver:
         self.problem = self.ipopt.problem
 
     def parameters(self, scene: Scene, load_target: Optional[float] = None,
-                   warm: Optional[Solution] = None, nodes: Optional[np.ndarray] = None):
+                   warm: Optional[Solution] = None, nodes: Optional[np.ndarray] = None,
+                   lam_edge: Optional[float] = None):
         """NLP parameters on `nodes` if given, else on a mesh that follows the arc length
-        of `warm` (or the flat patch's)."""
+        of `warm` (or the flat patch's). lam_edge: the edge-work coefficient (None: lambda0
+        for the natural edge condition; for the paper's, the prediction from `warm`)."""
         dim = scene.dimensionless()
+        if lam_edge is None:
+            lam_edge = edge_prediction(scene, warm)
         spec = scene.mesh_spec()
         if nodes is None and warm is not None and spec.adapt:
             try:
@@ -86,7 +106,7 @@ class SceneSolver:
             band = (area_to_alpha(b0), area_to_alpha(b1))
             if load_target is None:
                 load_target = scene.load_target_dimensionless(scene.get("load.value"))
-        p = self.problem.parameters(dim, nodes, load_target=load_target or 0.0, band=band)
+        p = self.problem.parameters(dim, nodes, load_target=load_target or 0.0, band=band, lam_edge=lam_edge)
         return p, nodes
 
     def solve(self, scene: Scene, warm: Optional[Solution] = None,
@@ -115,7 +135,8 @@ class SceneSolver:
         free = SceneSolver(Scene(free_cfg)).solve(Scene(free_cfg))
         if not free.converged:
             return free
-        p, _ = self.parameters(scene, 0.0, nodes=free.alpha_nodes)   # the free solution's own mesh
+        p, _ = self.parameters(scene, 0.0, nodes=free.alpha_nodes,   # the free solution's own mesh
+                               lam_edge=free.lam_edge)
         lam_g = np.concatenate([free.lam_g, [0.0]])   # zero force
         g0 = self.problem.load_displacement(free.w, p)
         # re-solve in the loaded NLP at the free displacement: zero force, same shape
@@ -166,10 +187,54 @@ class SceneSolver:
         if warm is not None and warm.converged:
             p, nodes = self.parameters(scene, load_target, warm)
             if scene.mesh_spec().adapt:
-                return self.ipopt.solve(p, *warmstart.transfer(self.problem, warm, nodes))
-            return self.ipopt.solve(p, warm.w, warm.lam_g, warm.lam_x)
-        p, nodes = self.parameters(scene, load_target)
-        return self.first_solve(scene, p, nodes)
+                sol = self.ipopt.solve(p, *warmstart.transfer(self.problem, warm, nodes))
+            else:
+                sol = self.ipopt.solve(p, warm.w, warm.lam_g, warm.lam_x)
+        else:
+            p, nodes = self.parameters(scene, load_target)
+            sol = self.first_solve(scene, p, nodes)
+        if paper_edge(scene) and sol.converged:
+            sol = self.edge_fixed_point(scene, sol, p)
+        return sol
+
+    def edge_fixed_point(self, scene: Scene, sol: Solution, p: np.ndarray) -> Solution:
+        """The paper's edge condition lambda(edge) = lambda0 by a fixed point on lam_e.
+
+        The cost's edge work lam_e (alpha_max - x_edge^2/2) has the natural condition
+        lambda(edge) = lam_e + k h_edge^2 (docs/model.md), so lambda(edge) = lambda0 is
+        r(lam_e) = T(lam_e) - lambda0 = 0 with T the NLP's own edge multiplier (the area
+        multiplier of the last interval). dT/dlam_e is 1 to a few 1e-3, so a first step of
+        slope 1, then secant steps, each a warm re-solve on the same mesh (one or two IPOPT
+        iterations), converge in 1-3 re-solves. Returns the last solution, with the totals of
+        seconds and iterations.
+        """
+        dim = scene.dimensionless()
+        ps = self.problem.param_slices["lam_edge"]
+        tol = EDGE_RTOL * abs(dim.lam0) + EDGE_ATOL
+        p = p.copy()
+        lam_e, r = float(p[ps][0]), float(sol.tension[-1] - dim.lam0)
+        secs, iters = sol.seconds, max(sol.iterations, 0)
+        slope, prev = 1.0, None
+        for it in range(EDGE_MAX_ITER):
+            if abs(r) <= tol:
+                return replace(sol, seconds=secs, iterations=iters)
+            if prev is not None and lam_e != prev[0] and r != prev[1]:
+                slope = (r - prev[1]) / (lam_e - prev[0])
+            prev = (lam_e, r)
+            lam_e = lam_e - r / slope
+            p[ps] = lam_e
+            nxt = self.ipopt.solve(p, sol.w, sol.lam_g, sol.lam_x)
+            secs += nxt.seconds
+            iters += max(nxt.iterations, 0)
+            if not nxt.converged:
+                return replace(nxt, seconds=secs, iterations=iters,
+                               message=f"paper edge condition: re-solve {it + 1} failed: {nxt.message}")
+            sol, r = nxt, float(nxt.tension[-1] - dim.lam0)
+        if abs(r) <= tol:
+            return replace(sol, seconds=secs, iterations=iters)
+        return replace(sol, seconds=secs, iterations=iters, status="acceptable", message=(
+            f"paper edge condition: lambda(edge) - lambda0 = {r:.2g} (dimensionless) after "
+            f"{EDGE_MAX_ITER} re-solves; loosen solver.tol or refine the mesh"))
 
     def first_solve(self, scene: Scene, p, nodes) -> Solution:
         """From the flat disk (warm-start barrier, then the cold-start one); if both fail, a

@@ -62,5 +62,5 @@ def free_inertia(scene: Scene, sol: Solution) -> Inertia:
     """
     solver = SceneSolver(scene)
     prob = solver.problem
-    p, _ = solver.parameters(scene, nodes=sol.alpha_nodes)
+    p, _ = solver.parameters(scene, nodes=sol.alpha_nodes, lam_edge=sol.lam_edge)
     return kkt_inertia(*kkt_matrix(prob, sol.w, sol.lam_g[:prob.n_constraints], p))

@@ -68,7 +68,7 @@ class Control:
         """
         import scipy.sparse.linalg as spl
         prob = self.solver.problem
-        p, _ = self.solver.parameters(scene, zc, nodes=sol.alpha_nodes)
+        p, _ = self.solver.parameters(scene, zc, nodes=sol.alpha_nodes, lam_edge=sol.lam_edge)
         K, n = kkt_matrix(prob, sol.w, sol.lam_g, p)
         den = prob.load_denominator(sol.w, p)
         row = n + prob.constraint_slices["load"].start

@@ -13,11 +13,16 @@ membrane tension lambda~(alpha_{i+1}) (the Hamiltonian of the arc-length problem
 vanishes, which makes lambda(edge) = lambda0 + k H_edge^2, the natural edge condition).
 
 Cost (casmem.model.energy), in units of 2 pi k0 with lengths in R0:
-    E* = sum_i ds_i sum_j w_j k~(h - c)^2 x  +  lam0 (alpha_max - x_edge^2 / 2)  [+ p~ V/(2 pi)]
+    E* = sum_i ds_i sum_j w_j k~(h - c)^2 x  +  lam_e (alpha_max - x_edge^2 / 2)  [+ p~ V/(2 pi)]
 No quadrature point sits on the pole, so sin(psi)/x is only evaluated at x > 0.
+lam_e, the coefficient of the edge work, is lam0 for the natural edge condition
+(lambda(edge) = lam0 + k h_edge^2). Its natural condition is lambda(edge) = lam_e + k h_edge^2,
+so the paper's lambda(edge) = lam0 is the fixed point lam_e = lam0 - k h_edge^2, iterated by
+casmem.solvers.scene_solver (membrane.edge_condition: paper). The reported energies always use
+lam0 (the paper's E_tension = lam0 (A - pi R_edge^2)); energies["cost"] is what was minimized.
 
 Parameters (all numeric inputs, so continuation only re-solves):
-    alpha nodes (N+1), alpha0, gamma, c0, lam0 [, k_ratio] [, pressure] [, load target, band].
+    alpha nodes (N+1), alpha0, gamma, c0, lam0, lam_edge [, k_ratio] [, pressure] [, load target, band].
 The NLP is solver-agnostic (`Problem.nlp`); casmem.solvers.ipopt solves it.
 """
 from __future__ import annotations
@@ -37,7 +42,7 @@ from ..model.physics import coat_switch, Dimensionless
 
 AXIS_GUARD = 0.5      # R0 units: points beyond this arc length from the pole get x >= 0
 DIAGNOSTICS = ("alpha", "h", "c", "k", "helfrich", "bending_H2", "tension", "pressure", "volume",
-               "tip_curvature", "load_denominator", "load_displacement")
+               "excess_area", "tip_curvature", "load_denominator", "load_displacement")
 
 
 @dataclass(frozen=True)
@@ -86,7 +91,7 @@ class Problem:
         V, f = self._variables(P)
         terms = self._energy_terms(f)
         g = self._constraints(f)
-        cost = terms["helfrich"] + terms["tension"] + terms["pressure"]
+        cost = terms["helfrich"] + self.par("lam_edge") * terms["excess_area"] + terms["pressure"]
         self.nlp = {"x": V, "p": P, "f": cost, "g": g}
         outs = dict(alpha=f["ALPHA"], h=f["H"], c=f["C"], k=f["K"] if st.rigidity else ca.MX(f["K"]),
                     tip_curvature=f["tip_h"], **terms)
@@ -100,7 +105,8 @@ class Problem:
     # --- build steps ---------------------------------------------------------------
     def _parameters(self):
         st = self.structure
-        blocks = [("alpha_nodes", st.intervals + 1), ("alpha0", 1), ("gamma", 1), ("c0", 1), ("lam0", 1)]
+        blocks = [("alpha_nodes", st.intervals + 1), ("alpha0", 1), ("gamma", 1), ("c0", 1), ("lam0", 1),
+                  ("lam_edge", 1)]
         if st.rigidity:
             blocks.append(("k_ratio", 1))
         if st.pressure:
@@ -152,10 +158,12 @@ class Problem:
         X, N, d = f["X"], self.structure.intervals, self.structure.degree
         integral = lambda g: self._integral(f, g)
         volume = integral(energy.volume_density(X, ca.sin(f["PSI"])) * X)    # V / (2 pi R0^3)
+        excess = energy.excess_area(f["alpha_max"], X[N - 1, d - 1])
         return {
             "helfrich": integral(energy.helfrich_density(f["K"], f["H"], f["C"]) * X),
             "bending_H2": integral(energy.bending_h2_density(f["K"], f["H"]) * X),
-            "tension": energy.tension_work(self.par("lam0"), f["alpha_max"], X[N - 1, d - 1]),
+            "tension": self.par("lam0") * excess,
+            "excess_area": excess,
             "pressure": self.par("pressure") * volume if self.structure.pressure else ca.MX(0),
             "volume": volume,
         }
@@ -209,7 +217,8 @@ class Problem:
         return self._ng
 
     def parameters(self, dim: Dimensionless, alpha_nodes: np.ndarray,
-                   load_target: float = 0.0, band=(0.0, 0.0)) -> np.ndarray:
+                   load_target: float = 0.0, band=(0.0, 0.0), lam_edge: Optional[float] = None) -> np.ndarray:
+        """The parameter vector; lam_edge: the edge-work coefficient (None: lam0, the natural edge)."""
         p = np.zeros(self._np)
         ps = self.param_slices
         p[ps["alpha_nodes"]] = alpha_nodes
@@ -217,6 +226,7 @@ class Problem:
         p[ps["gamma"]] = dim.gamma
         p[ps["c0"]] = dim.c0
         p[ps["lam0"]] = dim.lam0
+        p[ps["lam_edge"]] = dim.lam0 if lam_edge is None else lam_edge
         if "k_ratio" in ps:
             p[ps["k_ratio"]] = dim.k_ratio
         elif dim.k_ratio != 1.0:
@@ -275,7 +285,7 @@ class Problem:
         N, d = st.intervals, st.degree
         out = self.diagnose(w, p)
         ALPHA, H, C, K = (np.array(out[k]) for k in ("alpha", "h", "c", "k"))
-        terms = {k: float(out[k]) for k in ("helfrich", "bending_H2", "tension", "pressure", "volume")}
+        terms = {k: float(out[k]) for k in ("helfrich", "bending_H2", "tension", "pressure", "volume", "excess_area")}
         vs = self.var_slices
         X = w[vs["x"]].reshape(N, d, order="F")
         Y = w[vs["y"]].reshape(N, d, order="F")
@@ -290,7 +300,9 @@ class Problem:
         alpha_nodes = p[self.param_slices["alpha_nodes"]]
         tension, load_mult, load_disp = self._tension_and_load(lam_g, alpha_nodes, X, Y, p, out)
         energies = energy.totals(terms["helfrich"], terms["bending_H2"], terms["tension"], terms["pressure"])
+        lam_e = self.param(p, "lam_edge")
         energies["volume"] = terms["volume"]
+        energies["cost"] = terms["helfrich"] + lam_e * terms["excess_area"] + terms["pressure"]
         tip_h = float(out["tip_curvature"])
         return Solution(
             status=status, message=message, ipopt_status=backend_status, iterations=iterations,
@@ -298,8 +310,8 @@ class Problem:
             psi=cat(0.0, PS), h=cat(tip_h, H), c=cat(c_pole, C * np.ones_like(ALPHA)), k=cat(k_pole, K),
             alpha_nodes=alpha_nodes.copy(), tension=tension, energies=energies, tip_curvature=tip_h,
             tip_height=float(w[0]), edge_radius=float(X[-1, -1]), load_multiplier=load_mult,
-            load_displacement=load_disp, kkt_residual=kkt_residual, degree=d, w=w, lam_g=lam_g,
-            lam_x=lam_x, p=np.array(p, dtype=float), structure=st)
+            load_displacement=load_disp, kkt_residual=kkt_residual, degree=d, lam_edge=lam_e,
+            w=w, lam_g=lam_g, lam_x=lam_x, p=np.array(p, dtype=float), structure=st)
 
     def _tension_and_load(self, lam_g, alpha_nodes, X, Y, p, out):
         """(tension field, load multiplier, load displacement): the area multipliers plus the

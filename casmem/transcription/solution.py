@@ -34,7 +34,7 @@ class Solution:
     k: np.ndarray               # rigidity k/k0 at the same points
     alpha_nodes: np.ndarray     # material nodes (N+1)
     tension: np.ndarray         # lambda~ at alpha_nodes[1:]: area multipliers (+ load density, see Load.potential_density)
-    energies: dict              # helfrich, bending_H2, tension, pressure, total, volume (dimensionless)
+    energies: dict              # helfrich, bending_H2, tension, pressure, total, volume, cost (dimensionless)
     tip_curvature: float
     tip_height: float
     edge_radius: float
@@ -42,6 +42,7 @@ class Solution:
     load_displacement: Optional[float]
     kkt_residual: float
     degree: int
+    lam_edge: float             # the edge-work coefficient lam_e minimized with (lam0: natural edge)
     # raw NLP data: warm starts, and what a step record keeps (everything above follows from
     # these and the structure through Problem.read)
     w: np.ndarray = field(repr=False)
