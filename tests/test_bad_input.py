@@ -82,7 +82,7 @@ def test_full_disk_mid_run_keeps_the_records_and_resume_finishes(tmp_path, capsy
     cfg = write(tmp_path, SCAN)
     assert call(capsys, "run", cfg, "--out", tmp_path / "ref", "--quiet", "--no-plots")[0] == 0
     with monkeypatch.context() as m:
-        disk_fills_after(m, 9)            # the fresh start's run.json, then 2 steps of 4 writes
+        disk_fills_after(m, 3)            # the fresh start (summary.csv, run.json), then one step record
         code, _, err = call(capsys, "run", cfg, "--out", tmp_path / "full", "--quiet", "--no-plots")
     assert code == 4 and "the disk is full" in err and "--resume" in err
     assert len(list((tmp_path / "full" / "checkpoints").glob("step_*.npz"))) >= 1

@@ -366,5 +366,5 @@ def test_step_records_hold_only_what_resume_needs(reference):
     p = ref / "checkpoints" / "step_00010.npz"
     with np.load(p) as z:
         assert set(z.files) == {"w", "lam_g", "lam_x", "p", "solution", "record", "scan_value"}
-        raw = sum(z[k].nbytes for k in ("w", "lam_g", "lam_x", "p"))
-    assert p.stat().st_size < raw     # compressed (lam_x is mostly zeros)
+        raw = sum(z[k].nbytes for k in z.files)
+    assert p.stat().st_size < raw + 4096      # the arrays and the JSON, nothing else

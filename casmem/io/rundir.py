@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import time
 import uuid
 from pathlib import Path
@@ -27,15 +28,19 @@ class ResumeError(cfgmod.ConfigError):
 
 
 class RunWriter:
-    """The run directory: summary.csv, profiles.npz, run.json, rewritten atomically per step.
+    """The run directory: step records, summary.csv, profiles.npz and run.json.
 
-    Every step is first written to its own checkpoint (checkpoints/step_NNNNN.npz: the
-    summary row, run.json's step entry, the continuation's loop state and the whole
-    Solution). Those records are the ground truth: summary.csv, profiles.npz and
-    run.json are views of them, so a run killed at any moment is continued by
-    `resume=True` from its last complete record (`records`), with nothing lost and
-    nothing counted twice.
+    Every step is first written to its own record (checkpoints/step_NNNNN.npz, atomically:
+    the summary row, run.json's step entry, the driver's loop state and the Solution's raw
+    data), then its line is appended to summary.csv: O(1) work per step. run.json and
+    profiles.npz are views of the records, rewritten atomically at the start, every
+    REFRESH_SECONDS of a long run, when the run ends and on an interrupt. The records are the
+    ground truth: a run killed at any moment is continued by `resume=True` from its last
+    complete record (`records`), with nothing lost and nothing counted twice, and summary.csv,
+    profiles.npz and run.json are rebuilt from them.
     """
+
+    REFRESH_SECONDS = 10.0   # a long run rewrites run.json and profiles.npz this often
 
     def __init__(self, out_dir, scene: Scene, structure, resume: bool = False):
         self.dir = Path(out_dir)
@@ -73,8 +78,6 @@ class RunWriter:
             if resume:
                 self.notice = f"--resume: no run in {self.dir} yet; starting a new one"
             self._start_fresh()
-
-    PROFILE_EVERY = 25   # profiles.npz is re-assembled this often (and at the end)
 
     @property
     def ckpt_dir(self) -> Path:
@@ -170,7 +173,10 @@ class RunWriter:
         if profile is not None:
             self.profiles.append(profile)
         self.steps_meta.append(meta)
-        self.flush(profiles=len(self.rows) % self.PROFILE_EVERY == 0)
+        if time.time() - self._flushed_at > self.REFRESH_SECONDS:
+            self.flush()
+        else:
+            self._append_summary()
 
     def amend(self, row: dict, profile: Optional[dict], meta: dict, *, solution: Solution, state: dict) -> None:
         """Replace the last step (same step number): its record, row, profile and meta."""
@@ -186,7 +192,7 @@ class RunWriter:
         self.flush(profiles=False)
 
     def write_record(self, row, profile, meta, solution: Solution, state: dict) -> None:
-        """checkpoints/step_NNNNN.npz (compressed): the row, meta, loop state, folds and events
+        """checkpoints/step_NNNNN.npz: the row, meta, loop state, folds and events
         as JSON, and the Solution's raw NLP data (the profile follows from it)."""
         rec = {"format": CHECKPOINT_FORMAT, "run_id": self.meta["run_id"], "step": row["step"],
                "row": row, "meta": meta, "state": state, "folds": self.folds, "events": self.events}
@@ -197,7 +203,7 @@ class RunWriter:
 
     def _write_npz(self, step: int, arrays: dict) -> None:
         b = io.BytesIO()
-        np.savez_compressed(b, **arrays)
+        np.savez(b, **arrays)     # uncompressed: 0.2 ms instead of 1.4 ms per step, 37 KB instead of 25
         try:
             self.ckpt_dir.mkdir(parents=True, exist_ok=True)
             atomic_write(self.ckpt_dir / f"step_{step:05d}.npz", b.getvalue())
@@ -211,6 +217,21 @@ class RunWriter:
         lines.extend(csv_line(r) for r in self.rows[len(lines) - 1:])
         return "".join(lines)
 
+    def _append_summary(self) -> None:
+        """The rows not yet in summary.csv, appended with one write (the record came first,
+        so a line cut by a kill is rebuilt from the records on --resume)."""
+        new = [csv_line(r) for r in self.rows[len(self._csv_lines) - 1:]]
+        self._csv_lines.extend(new)
+        text = "".join(new)
+        try:
+            fd = os.open(self.dir / "summary.csv", os.O_WRONLY | os.O_APPEND)
+            try:
+                os.write(fd, text.encode())
+            finally:
+                os.close(fd)
+        except OSError as exc:
+            raise WriteFailed(exc.errno, f"writing {self.dir / 'summary.csv'} failed: {reason(exc)}") from exc
+
     def flush(self, final: bool = False, status: str = "running", profiles: bool = True) -> None:
         """Rewrite summary.csv, run.json (and profiles.npz); an OSError (a full disk) becomes
         WriteFailed, and every file keeps its last complete version."""
@@ -218,9 +239,9 @@ class RunWriter:
             self._flush(final, status, profiles)
         except OSError as exc:
             raise WriteFailed(exc.errno, f"writing {self.dir} failed: {reason(exc)}") from exc
-        self._status = status
+        self._status, self._flushed_at = status, time.time()
 
-    _status = "running"
+    _status, _flushed_at = "running", 0.0
 
     def _flush(self, final: bool, status: str, profiles: bool) -> None:
         atomic_write(self.dir / "summary.csv", self._summary_csv().encode(), durable=final)

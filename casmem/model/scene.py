@@ -1,7 +1,6 @@
 """A validated physical scene (from a resolved config) and its dimensionless form."""
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass
 
@@ -66,10 +65,13 @@ class Scene:
         return out
 
     def with_value(self, key: str, value: float) -> "Scene":
-        cfg = copy.deepcopy(self.cfg)
+        """A copy with one dotted key set; the sections it does not touch are shared (configs
+        are never changed in place), so this costs a few dict copies, not a deep copy."""
+        cfg = dict(self.cfg)
         node = cfg
         parts = key.split(".")
         for p in parts[:-1]:
+            node[p] = dict(node[p])
             node = node[p]
         node[parts[-1]] = float(value)
         return Scene(cfg)

@@ -31,14 +31,36 @@ def s_of_alpha(sol: Solution):
     return f
 
 
+def piecewise_polynomial(sol: Solution, s_query: np.ndarray):
+    """A function vals -> vals at `s_query` (arc lengths within the solution) that evaluates
+    the solution's own collocation polynomials: on interval i, the degree-d interpolant through
+    its start point and its d Radau points (vals laid out like Solution.x)."""
+    d = sol.degree
+    tau = radau(d)[0]
+    n_int = sol.alpha_nodes.size - 1
+    s_nodes = sol.s[::d]                        # the pole, then every interval's end
+    i = np.clip(np.searchsorted(s_nodes, s_query, side="right") - 1, 0, n_int - 1)
+    t = (s_query - s_nodes[i]) / (s_nodes[i + 1] - s_nodes[i])
+    basis = np.empty((tau.size, t.size))
+    for k in range(tau.size):
+        others = np.delete(tau, k)
+        basis[k] = np.prod((t[None, :] - others[:, None]) / (tau[k] - others)[:, None], axis=0)
+    rows = i[:, None] * d + np.arange(d + 1)[None, :]      # point indices of each interval
+
+    def evaluate(vals):
+        return np.einsum("qk,kq->q", np.asarray(vals)[rows], basis)
+    return evaluate
+
+
 def transfer(prob: Problem, sol: Solution, nodes: np.ndarray):
     """(w, lam_g, lam_x): a warm start on new material nodes, resampling the previous curve in
     arc length. `sol` may come from another mesh size or degree (mesh refinement).
 
-    Collocation multipliers are w_j times the costates, so lam_ij / w_j is interpolated in s;
-    the area multipliers (the tension field) in alpha.
+    The meridian is resampled on the old solution's own collocation polynomials (the discrete
+    solution itself, degree d in s on each interval). Collocation multipliers are w_j times the
+    costates, so lam_ij / w_j is interpolated in s; the area multipliers (the tension field) in
+    alpha.
     """
-    from scipy.interpolate import CubicSpline
     N, d = prob.structure.intervals, prob.structure.degree
     wq = radau(d)[4]
     s_new = s_of_alpha(sol)(nodes)
@@ -46,9 +68,10 @@ def transfer(prob: Problem, sol: Solution, nodes: np.ndarray):
     s_e = sol.s[-1]
     inside = S <= s_e
 
+    evaluate = piecewise_polynomial(sol, np.minimum(S, s_e).ravel())
+
     def resample(vals, beyond):
-        out = CubicSpline(sol.s, vals)(np.minimum(S, s_e))
-        return np.where(inside, out, beyond)
+        return np.where(inside, evaluate(vals).reshape(S.shape), beyond)
     w0 = np.empty(prob.n_variables)
     w0[0] = sol.w[0]
     vs = prob.var_slices
