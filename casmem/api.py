@@ -59,10 +59,19 @@ def scan(config, set: Optional[dict] = None, out=None, *, resume: bool = False, 
     resume=True continues the run found there (`notice` receives what resume found). Ctrl-C
     ends the scan after the current solve with status "interrupted"; every finished step is kept.
     """
-    from .solvers import driver_class
     sc = scene(config, set)
     for n in sc.notes():
         (notice or (lambda t: None))(f"note: {n}")
+    if out is not None and plots:
+        # forked before the solver is imported; its workers import matplotlib meanwhile
+        from .io.plotpool import PlotPool
+        with PlotPool() as pool:
+            return _scan(sc, out, resume, progress, pool, notice)
+    return _scan(sc, out, resume, progress, None, notice)
+
+
+def _scan(sc, out, resume, progress, pool, notice) -> Run:
+    from .solvers import driver_class
     writer = None
     if out is not None:
         from .io.rundir import RunWriter
@@ -89,22 +98,21 @@ def scan(config, set: Optional[dict] = None, out=None, *, resume: bool = False, 
     made = []
     if writer is not None and status != "write failed":
         try:
-            _finish_writing(writer, drv, status, out, plots)
+            _finish_writing(writer, drv, status, out, pool)
             made = writer.meta.get("plots", [])
         except WriteFailed as exc:
             status, failure = "write failed", f"{exc.strerror}; free space, then continue with --resume"
     return _run(sc, drv, writer, out, status, time.perf_counter() - t0, made, failure)
 
 
-def _finish_writing(writer, drv, status, out, plots) -> None:
+def _finish_writing(writer, drv, status, out, pool) -> None:
     """The final run.json (and the plots, unless nothing converged)."""
     if drv.stopped_by:
         writer.events.append(f"stopped: {drv.stopped_by}")
     writer.flush(final=True, status="interrupted" if status == "interrupted" else "finished")
-    if plots and status != "no solution":
-        from .io.plots import plot_run
+    if pool is not None and status != "no solution":
         try:
-            paths = plot_run(out)
+            paths = pool.plot(out)
         except OSError as exc:
             raise WriteFailed(exc.errno, f"writing the plots in {out} failed: {reason(exc)}") from exc
         writer.record_plots(paths)

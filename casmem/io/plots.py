@@ -195,12 +195,12 @@ def title(fig, name: str, what: str, sub: str) -> str:
 
 
 def save(fig, path: Path, head: str, sub: str, curves=()) -> Path:
-    """Write a PNG (tight bounding box) whose metadata carry the title, the subtitle and, for
+    """Write a PNG (the layout engine sizes the margins) whose metadata carry the title, the subtitle and, for
     the shape figures, the labels of the shapes shown ("Curves", one per line)."""
     meta = {"Title": plain(head), "Description": plain(sub)}
     if curves:
         meta["Curves"] = "\n".join(plain(c) for c in curves)
-    fig.savefig(path, dpi=DPI, metadata=meta, bbox_inches="tight", pad_inches=0.08)
+    fig.savefig(path, dpi=DPI, metadata=meta)
     pyplot().close(fig)
     return path
 
@@ -265,13 +265,17 @@ def _load(run_dir) -> Optional[_Run]:
     return _Run(run_dir, meta, cfg, rows, x, key, index, P, subtitle(cfg, rows))
 
 
-def plot_run(run_dir) -> list[Path]:
-    """Write the run's figures into its directory; none when no row converged."""
+FIGURES = ("profiles_figure", "shapes_figure", "tip_figure", "force_figure", "energies_figure",
+           "barrier_figure")
+
+
+def plot_run(run_dir, figures=FIGURES) -> list[Path]:
+    """Write the run's figures (names from FIGURES) into its directory; none when no row
+    converged. Each figure writes one PNG, or nothing when it does not apply to the run."""
     run = _load(run_dir)
     if run is None:
         return []
-    figures = (profiles_figure, shapes_figure, tip_figure, force_figure, energies_figure, barrier_figure)
-    return [p for p in (f(run) for f in figures) if p is not None]
+    return [p for p in (globals()[f](run) for f in figures) if p is not None]
 
 
 # ---------------------------------------------------------------- shared drawing helpers
@@ -426,16 +430,6 @@ def crop(run: _Run, picks: list[int]):
     return R, (zlo - pad, zhi + pad)
 
 
-def legend_under(fig, ax, handles, labels, ncols=3, offset_pt=36):
-    """A figure legend centred under the axes row of `ax`, offset_pt below its bottom edge,
-    (the layout ignores it; the tight bounding box of `save` takes it in)."""
-    from matplotlib import transforms
-    below = transforms.offset_copy(ax.transAxes, fig=fig, y=-offset_pt, units="points")
-    fig.legend(handles, labels, loc="upper center", ncols=ncols, fontsize=7, frameon=False,
-               bbox_to_anchor=(0.5, 0.0),
-               bbox_transform=transforms.blended_transform_factory(fig.transFigure, below))
-
-
 def _legend_below(fig, handles, labels, ncols=3):
     fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=7, frameon=False)
 
@@ -476,7 +470,8 @@ def profiles_figure(run: _Run) -> Optional[Path]:
     plt = pyplot()
     R, (zlo, zhi) = crop(run, picks)
     W = 7.0
-    fig, ax = plt.subplots(figsize=(W, (W - 0.9) * (zhi - zlo) / (2 * R) + 1.15),
+    rows = int(np.ceil((len(picks) + 2) / 3))          # the legend's rows under the axes
+    fig, ax = plt.subplots(figsize=(W, (W - 0.9) * (zhi - zlo) / (2 * R) + 1.2 + 0.2 * rows),
                            layout="compressed")
     cmap = plt.get_cmap("viridis")
     for n, i in enumerate(picks):
@@ -488,7 +483,7 @@ def profiles_figure(run: _Run) -> Optional[Path]:
     ax.set_ylabel("z (nm)")
     h, lab = ax.get_legend_handles_labels()
     h2, lab2 = _style_handles(run, picks)
-    legend_under(fig, ax, h + h2, lab + lab2, ncols=3, offset_pt=40)
+    _legend_below(fig, h + h2, lab + lab2, ncols=3)
     head = title(fig, run.name, "meridians across the scan", run.sub)
     return save(fig, run.dir / "profiles.png", head, run.sub, lab)
 
@@ -523,7 +518,7 @@ def shapes_figure(run: _Run) -> Optional[Path]:
         low.set_xlabel("r (nm)", fontsize=8)
     axes[0, 0].set_xlim(-R, R)
     axes[0, 0].set_ylim(*zl)
-    legend_under(fig, axes[nrow - 1, 0], *_style_handles(run, picks, color=None), ncols=4, offset_pt=32)
+    _legend_below(fig, *_style_handles(run, picks, color=None), ncols=4)
     head = title(fig, run.name, "shape evolution", run.sub)
     return save(fig, run.dir / "shapes.png", head, run.sub, [shape_label(run, i) for i in picks])
 
