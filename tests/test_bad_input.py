@@ -208,3 +208,13 @@ def test_fuzzed_command_lines_end_in_a_message_and_an_exit_code(tmp_path, capsys
     if code == 2:
         assert err.strip(), argv                              # a message says what was wrong
     assert sub["AFILE"].read_text() == "keep me"              # nothing already written is lost
+
+
+def test_a_closed_stdout_is_no_traceback():
+    """`casmem config | head -1`: the reader leaves early; no traceback, exit 0."""
+    import subprocess
+    import sys
+    p = subprocess.Popen([sys.executable, "-m", "casmem", "config"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait() == 0 and "Traceback" not in err

@@ -44,7 +44,11 @@ def main(argv=None) -> int:
         return BAD_INPUT
     except KeyboardInterrupt:   # before or after the scan loop (which handles its own)
         print("\ncasmem: interrupted", file=sys.stderr)
-        return 130
+        return INTERRUPTED
+    except BrokenPipeError:     # the reader of stdout went away (casmem run ... | head): results are written
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return OK
 
 
 if __name__ == "__main__":
