@@ -163,10 +163,12 @@ def sweep(config, set: Optional[dict] = None, out=None, *, workers: Optional[int
                      retry_failed=retry_failed, plots=plots, log=log)
 
 
-def check(target, *, steps=None, every: Optional[int] = None, edge: str = "natural",
+def check(target, *, steps=None, every: Optional[int] = None, edge: Optional[str] = None,
           set: Optional[dict] = None, out=None, tol: float = 1e-8, max_nodes: int = 50000, log=None):
     """casmem's solutions against the shape equations (solve_bvp): a run directory's steps, or
-    a config solved here. Returns casmem.verify.check.CheckReport (rows, counts, exit_code)."""
+    a config solved here, each against the BVP of its own membrane.edge_condition (edge=None;
+    "both" adds the natural - paper gap). Returns casmem.verify.check.CheckReport (rows, counts,
+    exit_code)."""
     from .verify.check import check_target
     return check_target(target, steps=steps, every=every, edge=edge, overrides=set, out=out,
                         tol=tol, max_nodes=max_nodes, log=log)

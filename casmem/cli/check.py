@@ -11,8 +11,11 @@ def add_parser(sub) -> None:
     k.add_argument("target", metavar="RUN_DIR_OR_CONFIG")
     k.add_argument("--steps", help="steps to check, e.g. 0,10,20 (default: up to 12, else ~10 evenly spaced)")
     k.add_argument("--every", type=int, help="check every Nth step (and the last)")
-    k.add_argument("--edge", choices=("natural", "paper", "both"), default="natural",
-                   help="BVP edge condition: natural (casmem's, default), paper (lambda = lambda0), both (adds the gap)")
+    k.add_argument("--edge", choices=("natural", "paper", "both"), default=None,
+                   help="BVP edge condition: default each solution's own (membrane.edge_condition); "
+                        "natural (lambda = lambda0 + k H^2) or paper (lambda = lambda0): that BVP, not judged "
+                        "if it is not the solution's own; both: the own, plus the natural - paper gap. "
+                        "With --external: the edge condition of casmem's solution and of the tension field")
     k.add_argument("--out", help="check.csv path or directory (default: the run directory, or next to --external)")
     k.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (config only)")
     k.add_argument("--external", metavar="CSV", help="an external meridian: r_nm,z_nm from the pole to the edge (or reverse)")

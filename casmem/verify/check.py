@@ -4,9 +4,12 @@ casmem.meridian) external meridians against casmem.
 Solutions (of a run directory, or of a config solved here) are re-solved with the paper's shape
 equations (casmem.bvp, scipy solve_bvp) warm-started from each one; the row reports the
 NLP - BVP differences (H(0), z(0), edge radius, energies, the tension field) and the vertical
-force-balance (first-integral) residual of the NLP solution itself. The NLP's own edge condition
-is the natural one, lambda(edge) = lambda0 + k H_edge^2 (casmem.bvp docstring), so the verdict
-compares with the natural-edge BVP; `--edge both` adds the natural - paper gap.
+force-balance (first-integral) residual of the NLP solution itself. Each solution is judged
+against the BVP of its own edge condition, the scene's membrane.edge_condition: natural,
+lambda(edge) = lambda0 + k H_edge^2 (casmem.verify.bvp docstring), or paper, lambda(edge) = lambda0
+(a fixed point on the edge work, casmem.solvers.scene_solver.SceneSolver.edge_fixed_point).
+`--edge both` adds the natural - paper gap (both BVPs); `--edge natural|paper` naming the other
+condition reports the differences to that BVP, not judged (they are the edge-condition gap).
 
 Thresholds (documented in README.md, written into check.json): "consistent" is |dH(0)| <= 1e-5
 relative, |dz(0)| <= 1e-3 nm, helfrich and total energies within 1e-5 relative, tension field
@@ -51,6 +54,23 @@ class Item:
 def is_run_dir(path) -> bool:
     p = Path(path)
     return p.is_dir() and ((p / "run.json").exists() or (p / "checkpoints").is_dir())
+
+
+EDGES = (None, "natural", "paper", "both")
+
+
+def edge_of(scene) -> str:
+    """The scene's membrane.edge_condition (natural for configs written before the key)."""
+    try:
+        return scene.get("membrane.edge_condition") or "natural"
+    except (KeyError, TypeError):
+        return "natural"
+
+
+def check_edge(edge) -> None:
+    if edge not in EDGES:
+        raise CheckError(f"--edge {edge!r}: expected natural, paper or both (default: each "
+                         f"solution's own membrane.edge_condition)")
 
 
 def _scene_at(base, value):
@@ -242,7 +262,7 @@ def _run_bvp(dim, guess, edge, tol, max_nodes):
 
 
 RUN_COLUMNS = [
-    "step", "scan_value", "edge", "verdict", "bvp_status", "message",
+    "step", "scan_value", "edge", "nlp_edge", "verdict", "bvp_status", "message",
     "H0_nlp_per_nm", "H0_bvp_per_nm", "dH0_rel", "dz0_nm", "dedge_radius_nm",
     "dE_helfrich_rel", "dE_total_rel", "dE_bending_H2_rel",
     "dtension_max_pN_per_nm", "dtension_max_rel_lam0",
@@ -253,42 +273,74 @@ RUN_COLUMNS = [
 ]
 
 
-def check_item(item: Item, edge="natural", tol=BVP_TOL, max_nodes=BVP_MAX_NODES) -> dict:
-    """One row of the NLP-versus-BVP check (RUN_COLUMNS)."""
+def check_item(item: Item, edge=None, tol=BVP_TOL, max_nodes=BVP_MAX_NODES) -> dict:
+    """One row of the NLP-versus-BVP check (RUN_COLUMNS).
+
+    edge: the BVP's edge condition. None (default) or "both": the solution's own
+    (membrane.edge_condition), the one it is judged against; "both" adds the natural - paper
+    gap of the two BVPs. "natural" or "paper" naming the other condition: the differences to
+    that BVP are reported but not judged (they are the edge-condition gap)."""
+    check_edge(edge)
+    own = edge_of(item.scene)
+    primary = own if edge in (None, "both") else edge
     row = {k: "" for k in RUN_COLUMNS}
-    row.update(step=item.step, scan_value="" if item.value is None else item.value, edge=edge)
-    sol = item.solution
+    row.update(step=item.step, scan_value="" if item.value is None else item.value, edge=primary,
+               nlp_edge=own)
+    sol, scene = item.solution, item.scene
     if sol is None:
         row.update(verdict="unchecked", bvp_status="skipped", message=item.note)
         return row
-    scene = item.scene
     if scene.get("load.type") is not None:
         row.update(verdict="unchecked", bvp_status="unsupported",
                    message=f"casmem.bvp has no {scene.get('load.type')} load; check the unloaded scene")
         return row
     dim = scene.dimensionless()
-    R0, ten = dim.R0, dim.tension_unit_pN_per_nm
     guess = guess_from_solution(sol)
-    F, scale = first_integral_terms(guess["alpha"], guess["x"], guess["psi"], guess["h"], guess["lam"], dim)
-    away = np.abs(guess["alpha"] - dim.alpha0) > FI_AWAY / dim.gamma
-    h_edge = sol.h[-1]
-    row.update(H0_nlp_per_nm=sol.tip_curvature / R0,
-               first_integral_max_rel=float(np.max(np.abs(F)) / scale),
-               first_integral_away_rel=float(np.max(np.abs(F[away])) / scale) if away.any() else "",
-               edge_tension_excess_pN_per_nm=(sol.tension[-1] - dim.lam0) * ten,
-               kH_edge2_pN_per_nm=dim.k(dim.alpha_max) * h_edge ** 2 * ten)
-    primary = "paper" if edge == "paper" else "natural"
+    row.update(nlp_fields(sol, guess, dim))
     r, err = _run_bvp(dim, guess, primary, tol, max_nodes)
     if r is None or not r.success:
         row.update(verdict="unchecked", bvp_status="error" if r is None else r.code,
-                   message=err or f"solve_bvp: {r.message.rstrip('.')} ({r.n_nodes} nodes); {_bvp_hint(sol, R0)}")
+                   message=err or f"solve_bvp: {r.message.rstrip('.')} ({r.n_nodes} nodes); "
+                                  f"{_bvp_hint(sol, dim.R0)}")
         if r is not None:
             row.update(bvp_nodes=r.n_nodes, bvp_seconds=round(r.seconds, 3))
         return row
+    row.update(bvp_differences(sol, r, dim))
+    if edge == "both":
+        other = "paper" if primary == "natural" else "natural"
+        ro, _ = _run_bvp(dim, guess, other, tol, max_nodes)
+        row.update(edge_gap(r, ro, primary, dim.R0))
+    if primary != own:
+        row.update(verdict="", message=f"this solution has the {own} edge condition (membrane.edge_condition): "
+                                       f"these differences are the edge-condition gap (use --edge {own} to judge it)")
+        return row
+    bad = far_off_reasons(row)
+    row.update(verdict="far off" if bad else "consistent",
+               message="; ".join(bad) + ("; a finer mesh (mesh.intervals) should close it" if bad else ""))
+    return row
+
+
+def nlp_fields(sol, guess, dim) -> dict:
+    """What the check reads off the NLP solution alone: H(0), the first-integral residual
+    (everywhere and away from the coat edge), the edge multiplier's excess over lambda0 and
+    k H_edge^2 beside it."""
+    ten = dim.tension_unit_pN_per_nm
+    F, scale = first_integral_terms(guess["alpha"], guess["x"], guess["psi"], guess["h"], guess["lam"], dim)
+    away = np.abs(guess["alpha"] - dim.alpha0) > FI_AWAY / dim.gamma
+    return dict(H0_nlp_per_nm=sol.tip_curvature / dim.R0,
+                first_integral_max_rel=float(np.max(np.abs(F)) / scale),
+                first_integral_away_rel=float(np.max(np.abs(F[away])) / scale) if away.any() else "",
+                edge_tension_excess_pN_per_nm=(sol.tension[-1] - dim.lam0) * ten,
+                kH_edge2_pN_per_nm=dim.k(dim.alpha_max) * sol.h[-1] ** 2 * ten)
+
+
+def bvp_differences(sol, r, dim) -> dict:
+    """NLP - BVP (r, converged): H(0), z(0), edge radius, energies, the tension field."""
+    R0, ten = dim.R0, dim.tension_unit_pN_per_nm
     e_n, e_b = sol.energies, r.energies
     lam_bvp = r.sol(np.sqrt(2.0 * sol.alpha_nodes[1:]))[5]     # scipy's C1 interpolant, not linear
     dlam = float(np.max(np.abs(sol.tension - lam_bvp)))
-    row.update(
+    return dict(
         bvp_status=r.code, H0_bvp_per_nm=r.tip_curvature / R0,
         dH0_rel=_rel(sol.tip_curvature, r.tip_curvature),
         dz0_nm=(sol.tip_height - r.tip_height) * R0,
@@ -299,19 +351,20 @@ def check_item(item: Item, edge="natural", tol=BVP_TOL, max_nodes=BVP_MAX_NODES)
         dtension_max_pN_per_nm=dlam * ten,
         dtension_max_rel_lam0=dlam / dim.lam0 if dim.lam0 > 0 else "",
         bvp_nodes=r.n_nodes, bvp_seconds=round(r.seconds, 3))
-    if edge == "both":
-        rp, _ = _run_bvp(dim, guess, "paper", tol, max_nodes)
-        if rp is None or not rp.success:
-            row["paper_status"] = "error" if rp is None else rp.code
-        else:
-            row.update(paper_status=rp.code,
-                       edge_gap_H0_rel=_rel(r.tip_curvature, rp.tip_curvature),
-                       edge_gap_z0_nm=(r.tip_height - rp.tip_height) * R0,
-                       edge_gap_E_total_rel=_rel(r.energies["total"], rp.energies["total"]))
-    if primary == "paper":
-        row.update(verdict="", message="casmem has the natural edge condition: these differences "
-                                       "are the edge-condition gap (use --edge natural to judge casmem)")
-        return row
+
+
+def edge_gap(r, ro, primary, R0) -> dict:
+    """The natural - paper gap from the BVP r (edge `primary`) and ro (the other edge)."""
+    if ro is None or not ro.success:
+        return dict(paper_status="error" if ro is None else ro.code)
+    rn, rp = (r, ro) if primary == "natural" else (ro, r)
+    return dict(paper_status=rp.code, edge_gap_H0_rel=_rel(rn.tip_curvature, rp.tip_curvature),
+                edge_gap_z0_nm=(rn.tip_height - rp.tip_height) * R0,
+                edge_gap_E_total_rel=_rel(rn.energies["total"], rp.energies["total"]))
+
+
+def far_off_reasons(row) -> list:
+    """The BVP_THRESHOLDS a row exceeds, each as a phrase."""
     th = BVP_THRESHOLDS
     bad = []
     if abs(row["dH0_rel"]) > th["H0_rel"]:
@@ -323,10 +376,7 @@ def check_item(item: Item, edge="natural", tol=BVP_TOL, max_nodes=BVP_MAX_NODES)
             bad.append(f"|{key}| {abs(row[key]):.1e} > {th['energy_rel']:g}")
     if row["dtension_max_rel_lam0"] != "" and row["dtension_max_rel_lam0"] > th["tension_rel_lam0"]:
         bad.append(f"tension field {row['dtension_max_rel_lam0']:.1e} lambda0 > {th['tension_rel_lam0']:g}")
-    row.update(verdict="far off" if bad else "consistent",
-               message="; ".join(bad) + ("; a finer mesh (mesh.intervals) should close it" if bad else ""))
-    return row
-
+    return bad
 
 
 # ============================================================================ printing
@@ -400,19 +450,31 @@ def _counts_message(rows) -> tuple:
     n_un = sum(r["verdict"] == "unchecked" for r in rows)
     n_nj = sum(r["verdict"] == "" for r in rows)
     msg = (f"{n_ok} consistent, {n_far} far off, {n_un} unchecked"
-           + (f", {n_nj} not judged (paper edge)" if n_nj else "") + f" (of {len(rows)})")
+           + (f", {n_nj} not judged (against the other edge condition's BVP)" if n_nj else "")
+           + f" (of {len(rows)})")
     return ("far off" if n_far else "consistent"), msg
 
 
-def check_target(target, steps=None, every=None, edge="natural", overrides=None, out=None,
+def _edge_words(edge, own) -> str:
+    if edge is None:
+        return f"edge: the solutions' own, {own}"
+    if edge == "both":
+        return f"edge: the solutions' own, {own}, and the natural - paper gap"
+    return f"edge {edge}" + ("" if edge == own else f" (the solutions have the {own} edge: not judged)")
+
+
+def check_target(target, steps=None, every=None, edge=None, overrides=None, out=None,
                  tol=BVP_TOL, max_nodes=BVP_MAX_NODES, log=None) -> CheckReport:
     """The NLP-versus-BVP check of a run directory's steps or a config's scan (solved here).
-    `steps`: a list of step numbers; `log`: receives progress lines (default: none)."""
+    `steps`: a list of step numbers; `edge`: None (each solution against the BVP of its own
+    membrane.edge_condition), "both" (adds the natural - paper gap), or "natural" / "paper"
+    (that BVP; not judged when it is not the solution's own); `log`: receives progress lines."""
     from ..model.scene import Scene
     from ..model import config as cfgmod
     say = log or (lambda *a: None)
     target = Path(target)
     check_tolerances(tol, max_nodes)
+    check_edge(edge)
     if steps is not None and every is not None:
         raise CheckError("give --steps or --every, not both")
     if not target.exists():
@@ -430,7 +492,7 @@ def check_target(target, steps=None, every=None, edge="natural", overrides=None,
         csv_p, json_p = writable_report(out, target)
         items = (rebuild(base, ckpts[k]) for k in pick)
         say(f"checking {len(pick)} of {len(ckpts)} steps of {target} against the shape equations "
-            f"(solve_bvp tol {tol:g}, edge {edge})")
+            f"(solve_bvp tol {tol:g}, {_edge_words(edge, edge_of(base))})")
     else:
         scene = Scene(cfgmod.load(target, overrides))
         config = scene.cfg
@@ -439,7 +501,8 @@ def check_target(target, steps=None, every=None, edge="natural", overrides=None,
         csv_p, json_p = writable_report(out, default_dir)
         say(f"solving {target} ...")
         items = items_from_config(scene, steps, every)
-        say(f"checking {len(items)} solutions against the shape equations (solve_bvp tol {tol:g}, edge {edge})")
+        say(f"checking {len(items)} solutions against the shape equations (solve_bvp tol {tol:g}, "
+            f"{_edge_words(edge, edge_of(scene))})")
     say(format_row({}, header=True))
     rows = []
     for item in items:
@@ -450,7 +513,7 @@ def check_target(target, steps=None, every=None, edge="natural", overrides=None,
         if row["message"]:
             say(f"  step {row['step']}: {row['message']}")
     write_report(rows, RUN_COLUMNS, provenance(
-        kind="nlp_vs_bvp", target=str(target), config=config, edge=edge,
+        kind="nlp_vs_bvp", target=str(target), config=config, edge=edge or "own",
         bvp={"tol": tol, "max_nodes": max_nodes}, thresholds=BVP_THRESHOLDS,
         first_integral="max |F| / force scale (casmem.verify.bvp.first_integral_residual on the NLP's "
                        "arrays, L by finite differences; scale: max of the sum of |terms| other than L cos psi); "
