@@ -85,7 +85,7 @@ from ..model import energy
 from ..model.physics import Dimensionless, coat_switch, coat_switch_derivative
 
 __all__ = ["BVPResult", "solve_shape_bvp", "first_integral_residual", "guess_from_linear",
-           "guess_from_solution", "shape_rhs", "pole_series"]
+           "guess_from_solution", "shape_rhs", "pole_series", "pole_state"]
 
 
 # ----------------------------------------------------------------------------- coat data
@@ -154,9 +154,28 @@ def pole_series(s, h0, y0, l0, p, ca, cb, cc, ka, kb, kc, order: int = 3):
     return np.array([x, y, psi, h, L, lam])
 
 
+def pole_state(s, h0, y0, l0, dim: Dimensionless, order: int = 3, rigidity_gradient: bool = True):
+    """The six states at the pole from `pole_series`. rigidity_gradient=False: those of the
+    paper's listed equations (shape_rhs), whose 5th state is l = L / k~: their series is this
+    one with the k~ gradient dropped (k~ = k~(0)), exact up to the dropped Taylor terms of k~,
+    ~ gamma exp(-2 gamma alpha0) for a coat whose edge is far from the pole."""
+    ca, cb, cc, ka, kb, kc = pole_taylor(dim)
+    if rigidity_gradient:
+        return pole_series(s, h0, y0, l0, dim.pressure, ca, cb, cc, ka, kb, kc, order=order)
+    ser = pole_series(s, h0, y0, l0, dim.pressure, ca, cb, cc, ka, 0.0, 0.0, order=order)
+    ser[4] = ser[4] / ka
+    return ser
+
+
 # ----------------------------------------------------------------------------- the ODE
-def shape_rhs(s, Y, dim: Dimensionless):
-    """dY/ds for Y = (x, y, psi, h, L, lam), s = sqrt(2 alpha)."""
+def shape_rhs(s, Y, dim: Dimensionless, rigidity_gradient: bool = True):
+    """dY/ds for Y = (x, y, psi, h, L, lam), s = sqrt(2 alpha).
+
+    rigidity_gradient=False: the paper's listed equations (areadleqs) instead, which omit the
+    dk/dalpha terms: Y[4] is then the paper's l = x^2 d(h - c)/dalpha, and
+        hdot = cdot + l / x^2,  ldot = p~/k~ + 2 h [(h - c)^2 + lam/k~] - 2 (h - c)[h^2 + (h - sin psi/x)^2],
+        lamdot = 2 k~ (h - c) cdot.
+    For a uniform rigidity the two systems are the same (l = L / k~)."""
     x, y, psi, h, L, lam = Y
     alpha = 0.5 * s * s
     c, dc = dim.c(alpha), dim.dc(alpha)
@@ -164,6 +183,15 @@ def shape_rhs(s, Y, dim: Dimensionless):
     sp_, cp_ = np.sin(psi), np.cos(psi)
     hc = h - c
     kt = h - sp_ / x
+    if not rigidity_gradient:
+        return np.array([
+            s * cp_ / x,
+            s * sp_ / x,
+            s * (2.0 * x * h - sp_) / (x * x),
+            s * (dc + L / (x * x)),
+            s * (dim.pressure / k + 2.0 * h * (hc * hc + lam / k) - 2.0 * hc * (h * h + kt * kt)),
+            s * (2.0 * k * hc * dc),
+        ])
     return np.array([
         s * cp_ / x,
         s * sp_ / x,
@@ -316,12 +344,16 @@ def _initial_mesh(dim, s_g, s_eps, s_max, extra_nodes):
 # ----------------------------------------------------------------------------- main entry
 def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol: float = 1e-8,
                     max_nodes: int = 200000, s_eps: float = 1e-3, series_order: int = 3,
-                    verbose: int = 0) -> BVPResult:
+                    verbose: int = 0, rigidity_gradient: bool = True) -> BVPResult:
     """Solve the shape equations (module docstring) with solve_bvp in s = sqrt(2 alpha).
 
     guess: dict of arrays over the material area: alpha (increasing, from 0 or > 0 to alpha_max),
     x, y, psi, h, lam (dimensionless). Optional 'L'; otherwise L = x^2 d[k (h - c)]/dalpha by
     finite differences. edge: "natural" (lam = lam0 + k (h^2 - c^2)) or "paper" (lam = lam0).
+    rigidity_gradient=False: the paper's listed equations (shape_rhs), without the dk/dalpha
+    terms (for comparisons with the paper's stiff coat; the default is the equilibrium's own
+    equations); the result's L is then k~ l, as the first integral needs, but that integral is
+    not conserved by those equations.
     """
     if edge not in ("natural", "paper"):
         raise ValueError("edge must be 'natural' or 'paper'")
@@ -336,6 +368,9 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
     else:
         Lg = xg * xg * np.gradient(dim.k(ag) * (hg - dim.c(ag)), ag, edge_order=2)
     s_g = np.sqrt(2.0 * ag)
+    kg = bool(rigidity_gradient)
+    if not kg:
+        Lg = Lg / dim.k(ag)                      # the paper's l = L / k
 
     mesh = _initial_mesh(dim, s_g, s_eps, s_max, 97)
     Y0 = np.vstack([np.interp(mesh, s_g, v) for v in (xg, yg, pg, hg, Lg, lg)])
@@ -343,23 +378,24 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
     # parameters: the pole values; start from the guess's first point
     P0 = np.array([hg[0], yg[0], lg[0]])
     # a consistent start near the pole: the series
-    taylor = pole_taylor(dim)
     near = mesh < min(0.05, 0.5 * math.sqrt(2.0 * dim.alpha0))
     if np.any(near):
-        Y0[:, near] = pole_series(mesh[near], P0[0], P0[1], P0[2], dim.pressure, *taylor,
-                                  order=series_order)
+        Y0[:, near] = pole_state(mesh[near], P0[0], P0[1], P0[2], dim, series_order, kg)
 
     def fun(s, Y, P):
-        return shape_rhs(s, Y, dim)
+        return shape_rhs(s, Y, dim, kg)
 
     def bc(Ya, Yb, P):
-        ser = pole_series(s_eps, P[0], P[1], P[2], dim.pressure, *taylor, order=series_order)
+        ser = pole_state(s_eps, P[0], P[1], P[2], dim, series_order, kg)
         return np.concatenate([Ya - ser, edge_residual(Yb, dim, edge)])
 
     res = solve_bvp(fun, bc, mesh, Y0, p=P0, tol=tol, max_nodes=max_nodes, verbose=verbose,
                     bc_tol=tol)
     s_n = res.x
     Yn = res.y
+    if not kg:                                   # report L = k l, as the first integral needs
+        Yn = Yn.copy()
+        Yn[4] = Yn[4] * dim.k(0.5 * s_n ** 2)
     h0, y0, l0 = (float(v) for v in res.p)
     x_edge = float(Yn[0, -1])
     en = energies_from_solution(lambda f: gauss_integral(res.sol, s_n, f), dim, s_eps, h0, x_edge)

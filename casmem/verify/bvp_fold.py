@@ -53,8 +53,8 @@ import numpy as np
 from scipy.integrate import solve_bvp
 from scipy.optimize import minimize_scalar
 
-from .bvp import (BVPResult, energies_from_solution, gauss_integral, pole_taylor, edge_residual,
-                  pole_series, shape_rhs, with_pole)
+from .bvp import (BVPResult, energies_from_solution, gauss_integral, edge_residual,
+                  pole_state, shape_rhs, with_pole)
 from ..model import energy
 from ..model.physics import Dimensionless, KBT_PN_NM, alpha_to_area
 
@@ -242,7 +242,8 @@ def _merged_mesh(dim, s_guess, s_eps, s_max, band_nodes=97, uniform_nodes=200, m
 def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edge: str = "natural",
                                  tol: float = 1e-8, alpha0_guess: Optional[float] = None,
                                  max_nodes: int = 200000, mesh_nodes: int = 1500, s_eps: float = 1e-3,
-                                 series_order: int = 3, verbose: int = 0) -> AreaResult:
+                                 series_order: int = 3, verbose: int = 0,
+                                 rigidity_gradient: bool = True) -> AreaResult:
     """The shape BVP of `casmem.bvp` with h(0) = h0 prescribed and the coat area unknown.
 
     dim: the scene (its alpha0 is only the default start for the coat area); guess: dict of
@@ -258,6 +259,8 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     casmem.bvp (shape_rhs, pole_series) times ds/dsigma. The pole conditions are imposed at
     sigma = s_eps, i.e. at s = s(s_eps; alpha0) (= s_eps to O(s_eps^2 |D|)). The returned arrays
     are over alpha = s^2 / 2 as in casmem.bvp; bvp.sol takes s.
+    rigidity_gradient=False: the paper's listed equations (casmem.verify.bvp.shape_rhs), without
+    the dk/dalpha terms.
     """
     if edge not in ("natural", "paper"):
         raise ValueError("edge must be 'natural' or 'paper'")
@@ -281,6 +284,9 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     else:
         Lg = xg * xg * np.gradient(dim_g.k(ag) * (hg - dim_g.c(ag)), ag, edge_order=2)
     s_g = np.sqrt(2.0 * ag)
+    kg = bool(rigidity_gradient)
+    if not kg:
+        Lg = Lg / dim_g.k(ag)                    # the paper's l = L / k
 
     # the initial mesh in sigma: the guess's nodes (an adapted mesh when the guess is a BVP
     # solution, and sigma = s for the guess's own coat area), thinned to at most mesh_nodes
@@ -295,17 +301,17 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     dim_s = replace(dim, alpha0=a_start)
     near = mesh < min(0.05, 0.5 * math.sqrt(2.0 * a_start))
     if np.any(near):
-        Y0[:, near] = pole_series(emap.s(mesh[near], a_start), h0, P0[0], P0[1], dim.pressure,
-                                  *pole_taylor(dim_s), order=series_order)
+        Y0[:, near] = pole_state(emap.s(mesh[near], a_start), h0, P0[0], P0[1], dim_s,
+                                 series_order, kg)
 
     def fun(sig, Y, P):
         a0 = P[2]
-        return shape_rhs(emap.s(sig, a0), Y, replace(dim, alpha0=float(a0))) * emap.ds(sig, a0)
+        return shape_rhs(emap.s(sig, a0), Y, replace(dim, alpha0=float(a0)), kg) * emap.ds(sig, a0)
 
     def bc(Ya, Yb, P):
         d = replace(dim, alpha0=float(P[2]))
         s_a = float(emap.s(s_eps, P[2]))
-        ser = pole_series(s_a, h0, P[0], P[1], d.pressure, *pole_taylor(d), order=series_order)
+        ser = pole_state(s_a, h0, P[0], P[1], d, series_order, kg)
         return np.concatenate([Ya - ser, edge_residual(Yb, d, edge)])
 
     res = solve_bvp(fun, bc, mesh, Y0, p=P0, tol=tol, max_nodes=max_nodes, verbose=verbose,
@@ -314,6 +320,9 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     dim_f = replace(dim, alpha0=a0)
     sig_n, Yn = res.x, res.y
     s_n = emap.s(sig_n, a0)
+    if not kg:                                   # report L = k l, as the first integral needs
+        Yn = Yn.copy()
+        Yn[4] = Yn[4] * dim_f.k(0.5 * s_n ** 2)
     s_a = float(s_n[0])
     x_edge = float(Yn[0, -1])
     en = _energies_sigma(res.sol, sig_n, emap, dim_f, s_a, h0, x_edge)
