@@ -28,7 +28,8 @@ def add_parser(sub) -> None:
 
 
 def main(args) -> int:
-    """Returns the exit code (0 all consistent, 1 something far off or unchecked, 2 bad input)."""
+    """Returns the exit code (0 nothing far off, 1 something far off, 2 bad input; 3 with
+    --external: unchecked, casmem has no solution to compare with; 4 a report not written)."""
     from ..io.atomic import WriteFailed
     from ..verify.report import CheckError
     from . import BAD_INPUT, WRITE_FAILED
@@ -48,7 +49,7 @@ def _main(args) -> int:
     steps = parse_steps(args.steps)
     ov = overrides(args.set)
     if args.external:
-        rep = check_external(args.target, args.external, steps, args.at, args.noise, ov, args.out)
+        rep = check_external(args.target, args.external, steps, args.at, args.noise, ov, args.out, args.edge)
         print(rep.message)
         print(f"-> {rep.csv_path}")
         return rep.exit_code

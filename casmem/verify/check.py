@@ -30,7 +30,7 @@ from typing import Optional
 import numpy as np
 
 from .bvp import guess_from_solution
-from .report import CheckError, out_paths, provenance, write_report
+from .report import CheckError, edge_of, out_paths, provenance, write_report
 from .meridian import (EXTERNAL_COLUMNS, EXTERNAL_THRESHOLDS, METHOD, external_check, format_external,
                        read_meridian_csv)
 
@@ -57,14 +57,6 @@ def is_run_dir(path) -> bool:
 
 
 EDGES = (None, "natural", "paper", "both")
-
-
-def edge_of(scene) -> str:
-    """The scene's membrane.edge_condition (natural for configs written before the key)."""
-    try:
-        return scene.get("membrane.edge_condition") or "natural"
-    except (KeyError, TypeError):
-        return "natural"
 
 
 def check_edge(edge) -> None:
@@ -207,6 +199,11 @@ def solution_at(scene, at=None):
             raise CheckError(f"this config scans {par}: say at which value to compare with --at VALUE")
         cfg = copy.deepcopy(scene.cfg)
         a, b, n = scene.get("scan.start"), scene.get("scan.stop"), scene.get("scan.steps")
+        lo, hi = min(a, b), max(a, b)
+        slack = 1e-12 * max(abs(lo), abs(hi), 1.0)
+        if not lo - slack <= at <= hi + slack:
+            raise CheckError(f"--at {at:g} is outside the config's scan of {par} ({a:g} to {b:g}); pick a "
+                             f"value inside it, or move the scan (--set scan.stop={at:g})")
         frac = 0.0 if b == a else abs((at - a) / (b - a))
         cfg["scan"]["stop"] = float(at)
         cfg["scan"]["steps"] = 1 if at == a else max(2, int(math.ceil(frac * (n - 1))) + 1)
@@ -426,8 +423,10 @@ def writable_report(out, default_dir: Path, stem: str = "check"):
 class CheckReport:
     """What `casmem check` found: one row per solution (RUN_COLUMNS or EXTERNAL_COLUMNS).
 
-    status: consistent (nothing far off), far off, or unchecked (nothing could be compared);
-    exit_code: 0, 1, 1 as the CLI returns them (2 is bad input: CheckError).
+    status: consistent (nothing far off), far off, or unchecked (an external meridian that
+    casmem had no solution to compare with); exit_code: 0, 1, 3 as the CLI returns them (2 is
+    bad input: CheckError). A run's rows may be unchecked one by one (solve_bvp failed there)
+    without making the whole check unchecked.
     """
     status: str
     message: str
@@ -441,7 +440,7 @@ class CheckReport:
 
     @property
     def exit_code(self) -> int:
-        return 0 if self.success else 1
+        return {"consistent": 0, "far off": 1}.get(self.status, 3)
 
 
 def _counts_message(rows) -> tuple:
@@ -522,40 +521,67 @@ def check_target(target, steps=None, every=None, edge=None, overrides=None, out=
     return CheckReport(status, msg, rows, csv_p, json_p)
 
 
-def check_external(target, external, steps=None, at=None, noise=None, overrides=None, out=None) -> CheckReport:
+def check_external(target, external, steps=None, at=None, noise=None, overrides=None, out=None,
+                   edge=None) -> CheckReport:
     """An external meridian (CSV of r, z in nm) against casmem's solution of TARGET (a run
-    directory, with one step, or a config, at scan value `at`)."""
-    from ..model.scene import Scene
-    from ..model import config as cfgmod
+    directory, with one step, or a config, at scan value `at`, which must lie in its scan).
+    edge: the external meridian's edge condition, natural or paper (default: the config's
+    membrane.edge_condition); casmem's solution and the tension field of the reconstruction use
+    it. A run directory has its own: a different one is refused (check its config instead)."""
     target, ext = Path(target), Path(external)
     data = read_meridian_csv(ext)             # bad CSV: CheckError before any solve
     if noise is not None and not (math.isfinite(noise) and noise >= 0):
         raise CheckError(f"--noise {noise!r}: expected a noise level >= 0 (nm)")
+    check_edge(edge)
+    if edge == "both":
+        raise CheckError("--edge both compares two BVPs; with --external give the edge condition of the "
+                         "external meridian: --edge natural or --edge paper")
     csv_p, json_p = writable_report(out, ext.parent, ext.stem + ".check")
-    if is_run_dir(target) and overrides:
-        raise CheckError("--set applies to a config; a run directory is checked with its own config")
     if is_run_dir(target):
-        meta, base, ckpts = load_run(target)
-        pick = steps or [max(ckpts)]
-        if len(pick) != 1 or pick[0] not in ckpts:
-            raise CheckError(f"--external with a run directory: name one step with --steps K "
-                             f"(steps {min(ckpts)}..{max(ckpts)})")
-        item = rebuild(base, ckpts[pick[0]])
-        scene, sol, msg, config = item.scene, item.solution, item.note, meta.get("config")
+        if overrides:
+            raise CheckError("--set applies to a config; a run directory is checked with its own config")
+        scene, sol, msg, config = _external_run_solution(target, steps, edge)
     else:
-        if not target.exists():
-            raise CheckError(f"{target}: no such run directory or config file")
-        scene = Scene(cfgmod.load(target, overrides))
-        if at is not None and scene.get("scan.parameter") is None:
-            raise CheckError("--at picks a value of the config's scan, and this config has none "
-                             "(set the value itself with --set KEY=VALUE)")
-        sol, msg = solution_at(scene, at)
-        config = scene.cfg
-        if at is not None and scene.get("scan.parameter") is not None:
-            scene = scene.with_value(scene.get("scan.parameter"), at)
+        scene, sol, msg, config = _external_config_solution(target, at, overrides, edge)
     row = external_check(ext, scene, sol, msg, noise=noise, data=data)
     write_report([row], EXTERNAL_COLUMNS, provenance(
         kind="external", target=str(target), external=str(ext), at=at, config=config,
-        thresholds=EXTERNAL_THRESHOLDS, method=METHOD), csv_p, json_p)
+        edge_condition=row["edge_condition"], thresholds=EXTERNAL_THRESHOLDS, method=METHOD), csv_p, json_p)
     status = row["verdict"] if row["verdict"] in ("consistent", "far off") else "unchecked"
     return CheckReport(status, format_external(row), [row], csv_p, json_p)
+
+
+def _external_run_solution(target, steps, edge):
+    """(scene, Solution or None, why none, config) of one step of a run directory."""
+    meta, base, ckpts = load_run(target)
+    own = edge_of(base)
+    if edge is not None and edge != own:
+        raise CheckError(f"--edge {edge}: this run was solved with the {own} edge condition; check the "
+                         f"run's config with --set membrane.edge_condition={edge} instead")
+    pick = steps or [max(ckpts)]
+    if len(pick) != 1 or pick[0] not in ckpts:
+        raise CheckError(f"--external with a run directory: name one step with --steps K "
+                         f"(steps {min(ckpts)}..{max(ckpts)})")
+    item = rebuild(base, ckpts[pick[0]])
+    return item.scene, item.solution, item.note, meta.get("config")
+
+
+def _external_config_solution(target, at, overrides, edge):
+    """(scene at `at`, casmem's Solution or None, why none, config) of a config."""
+    from ..model.scene import Scene
+    from ..model import config as cfgmod
+    if not target.exists():
+        raise CheckError(f"{target}: no such run directory or config file")
+    ov = dict(overrides or {})
+    if edge is not None:
+        ov["membrane.edge_condition"] = edge
+    scene = Scene(cfgmod.load(target, ov))
+    par = scene.get("scan.parameter")
+    if at is not None and par is None:
+        raise CheckError("--at picks a value of the config's scan, and this config has none "
+                         "(set the value itself with --set KEY=VALUE)")
+    sol, msg = solution_at(scene, at)
+    config = scene.cfg
+    if at is not None:
+        scene = scene.with_value(par, at)
+    return scene, sol, msg, config

@@ -17,6 +17,14 @@ class CheckError(ValueError):
     """Bad input to casmem check: the message says what is wrong (the CLI exits with 2)."""
 
 
+def edge_of(scene) -> str:
+    """The scene's membrane.edge_condition (natural for configs written before the key)."""
+    try:
+        return scene.get("membrane.edge_condition") or "natural"
+    except (KeyError, TypeError):
+        return "natural"
+
+
 def _fmt(v):
     if isinstance(v, (float, np.floating)):
         return "" if not np.isfinite(v) else repr(float(v))
