@@ -468,40 +468,13 @@ def check_target(target, steps=None, every=None, edge=None, overrides=None, out=
     `steps`: a list of step numbers; `edge`: None (each solution against the BVP of its own
     membrane.edge_condition), "both" (adds the natural - paper gap), or "natural" / "paper"
     (that BVP; not judged when it is not the solution's own); `log`: receives progress lines."""
-    from ..model.scene import Scene
-    from ..model import config as cfgmod
     say = log or (lambda *a: None)
     target = Path(target)
     check_tolerances(tol, max_nodes)
     check_edge(edge)
     if steps is not None and every is not None:
         raise CheckError("give --steps or --every, not both")
-    if not target.exists():
-        raise CheckError(f"{target}: no such run directory or config file")
-    run = is_run_dir(target)
-    if target.is_dir() and not run:
-        raise CheckError(f"{target}: a directory without run.json or checkpoints/; pass a run directory "
-                         f"written by `casmem run` or a config file")
-    if run and overrides:
-        raise CheckError("--set applies to a config; a run directory is checked with its own config")
-    if run:
-        meta, base, ckpts = load_run(target)
-        pick = select_steps(list(ckpts), steps, every)
-        config, default_dir = meta.get("config"), target
-        csv_p, json_p = writable_report(out, target)
-        items = (rebuild(base, ckpts[k]) for k in pick)
-        say(f"checking {len(pick)} of {len(ckpts)} steps of {target} against the shape equations "
-            f"(solve_bvp tol {tol:g}, {_edge_words(edge, edge_of(base))})")
-    else:
-        scene = Scene(cfgmod.load(target, overrides))
-        config = scene.cfg
-        d = scene.get("output.dir")
-        default_dir = Path(d) if d else Path("results") / cfgmod.slug(scene.get("name"))
-        csv_p, json_p = writable_report(out, default_dir)
-        say(f"solving {target} ...")
-        items = items_from_config(scene, steps, every)
-        say(f"checking {len(items)} solutions against the shape equations (solve_bvp tol {tol:g}, "
-            f"{_edge_words(edge, edge_of(scene))})")
+    items, config, (csv_p, json_p) = _target_items(target, steps, every, edge, overrides, out, tol, say)
     say(format_row({}, header=True))
     rows = []
     for item in items:
@@ -519,6 +492,35 @@ def check_target(target, steps=None, every=None, edge=None, overrides=None, out=
                        f"'away': |alpha - alpha0| > {FI_AWAY:g}/gamma"), csv_p, json_p)
     status, msg = _counts_message(rows)
     return CheckReport(status, msg, rows, csv_p, json_p)
+
+
+def _target_items(target: Path, steps, every, edge, overrides, out, tol, say):
+    """(the Items to check (lazily rebuilt for a run directory), the config, the report paths)."""
+    from ..model.scene import Scene
+    from ..model import config as cfgmod
+    if not target.exists():
+        raise CheckError(f"{target}: no such run directory or config file")
+    run = is_run_dir(target)
+    if target.is_dir() and not run:
+        raise CheckError(f"{target}: a directory without run.json or checkpoints/; pass a run directory "
+                         f"written by `casmem run` or a config file")
+    if run and overrides:
+        raise CheckError("--set applies to a config; a run directory is checked with its own config")
+    if run:
+        meta, base, ckpts = load_run(target)
+        pick = select_steps(list(ckpts), steps, every)
+        paths = writable_report(out, target)
+        say(f"checking {len(pick)} of {len(ckpts)} steps of {target} against the shape equations "
+            f"(solve_bvp tol {tol:g}, {_edge_words(edge, edge_of(base))})")
+        return (rebuild(base, ckpts[k]) for k in pick), meta.get("config"), paths
+    scene = Scene(cfgmod.load(target, overrides))
+    d = scene.get("output.dir")
+    paths = writable_report(out, Path(d) if d else Path("results") / cfgmod.slug(scene.get("name")))
+    say(f"solving {target} ...")
+    items = items_from_config(scene, steps, every)
+    say(f"checking {len(items)} solutions against the shape equations (solve_bvp tol {tol:g}, "
+        f"{_edge_words(edge, edge_of(scene))})")
+    return items, scene.cfg, paths
 
 
 def check_external(target, external, steps=None, at=None, noise=None, overrides=None, out=None,
