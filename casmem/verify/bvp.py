@@ -255,6 +255,19 @@ class BVPResult:
         return self.status == "ok"
 
 
+class MomentAsKL:
+    """A solution in s of the paper's listed equations (state 4: l) with state 4 read as
+    L = k~ l, like the result's arrays (rigidity_gradient=False)."""
+
+    def __init__(self, sol, k):
+        self.sol, self.k = sol, k
+
+    def __call__(self, s):
+        Y = np.array(self.sol(s), float)
+        Y[4] = Y[4] * self.k(0.5 * np.asarray(s, float) ** 2)
+        return Y
+
+
 # ----------------------------------------------------------------------------- helpers
 def guess_from_linear(dim: Dimensionless, lin=None, n: int = 600) -> dict:
     """A BVP guess (dict of arrays over the material area) from the small-slope solution.
@@ -352,8 +365,8 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
     finite differences. edge: "natural" (lam = lam0 + k (h^2 - c^2)) or "paper" (lam = lam0).
     rigidity_gradient=False: the paper's listed equations (shape_rhs), without the dk/dalpha
     terms (for comparisons with the paper's stiff coat; the default is the equilibrium's own
-    equations); the result's L is then k~ l, as the first integral needs, but that integral is
-    not conserved by those equations.
+    equations); the result's L (and its sol's state 4) is then k~ l, as the first integral
+    needs, but that integral is not conserved by those equations.
     """
     if edge not in ("natural", "paper"):
         raise ValueError("edge must be 'natural' or 'paper'")
@@ -403,7 +416,8 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
                      **with_pole(s_n, Yn, h0, y0, l0, dim), tip_curvature=h0, tip_height=y0,
                      tip_tension=l0, edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),
                      edge_tension=float(Yn[5, -1]), energies=en, n_nodes=int(len(s_n)),
-                     seconds=time.perf_counter() - t_start, edge=edge, s_eps=s_eps, sol=res.sol)
+                     seconds=time.perf_counter() - t_start, edge=edge, s_eps=s_eps,
+                     sol=res.sol if kg else MomentAsKL(res.sol, dim.k))
 
 
 def edge_residual(Yb, dim: Dimensionless, edge: str) -> np.ndarray:

@@ -53,7 +53,7 @@ import numpy as np
 from scipy.integrate import solve_bvp
 from scipy.optimize import minimize_scalar
 
-from .bvp import (BVPResult, energies_from_solution, gauss_integral, edge_residual,
+from .bvp import (BVPResult, MomentAsKL, energies_from_solution, gauss_integral, edge_residual,
                   pole_state, shape_rhs, with_pole)
 from ..model import energy
 from ..model.physics import Dimensionless, KBT_PN_NM, alpha_to_area
@@ -331,7 +331,7 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
                   tip_tension=l0, edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),
                   edge_tension=float(Yn[5, -1]), energies=en, n_nodes=int(len(sig_n)),
                   seconds=time.perf_counter() - t_start, edge=edge, s_eps=s_a,
-                  sol=SolutionInS(res.sol, emap, a0))
+                  sol=SolutionInS(res.sol, emap, a0) if kg else MomentAsKL(SolutionInS(res.sol, emap, a0), dim_f.k))
     return AreaResult(h0=h0, alpha0=a0, dim=dim_f, bvp=b, bvp_tol=tol)
 
 
