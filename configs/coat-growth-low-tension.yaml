@@ -1,5 +1,6 @@
-# Hassinger et al. (2017) Fig. 2 D-F: a coat of C0 = 0.02 1/nm grows at low tension;
-# the bud closes smoothly (the paper stops at a 5 nm neck).
+# Hassinger et al. (2017) fig:tensionComp D-F (and fig:HvsA0, fig:eVsCarea C, fig:energy): a
+# coat of C0 = 0.02 1/nm grows at low tension (0.002 pN/nm); the bud closes smoothly (the
+# paper stops at a 5 nm neck).
 name: coat growth at low tension (0.002 pN/nm)
 membrane: {bending_rigidity: 320, tension: 0.002, pressure: 0.0, patch_radius: 400}
 coat: {area: 500, spontaneous_curvature: 0.02, edge_sharpness: 20}

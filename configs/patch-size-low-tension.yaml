@@ -1,4 +1,4 @@
-# Hassinger et al. (2017) Fig. S4: the patch size (alpha_max = 50 ... 400, i.e. a flat
+# Hassinger et al. (2017) fig:alphaComp (supplement): the patch size (alpha_max = 50 ... 400, i.e. a flat
 # radius of 200 ... 566 nm) barely changes the bud once alpha_max > ~200.
 # lambda0 = 0.002 pN/nm, A_coat = 25,133 nm^2, C0 = 0.02 1/nm.
 name: patch size study at low tension

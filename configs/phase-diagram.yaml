@@ -1,4 +1,4 @@
-# Hassinger et al. (2017) Fig. 5 (phase diagram) and Fig. S6 (cusp surface): the coat grows
+# Hassinger et al. (2017) fig:phase (phase diagram) and fig:cusp (supplement): the coat grows
 # at every (lambda0, C0) of a grid; each case is classified closed / snapthrough / open.
 # The base scene is given at the reference C0 = 0.02 1/nm; with sweep.scale_with_c0 every
 # case scales coat areas by (0.02/C0)^2 and the patch radius by 0.02/C0 (the paper sized

@@ -1,4 +1,4 @@
-# Hassinger et al. (2017) Fig. S9: a pinch on a collar beside a 17,593 nm^2 coat at
+# Hassinger et al. (2017) fig:squeeze (supplement): a pinch on a collar beside a 17,593 nm^2 coat at
 # 0.02 pN/nm drives the bud from open to closed; the tip curvature is prescribed and the
 # collar force is its multiplier. casmem's pinch is RADIAL (a dead load, conservative);
 # the paper's is normal to the membrane (a follower load), so magnitudes differ.

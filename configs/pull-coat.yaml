@@ -1,4 +1,4 @@
-# Hassinger et al. (2017) Fig. 7A and S8A: a coat of 17,593 nm^2 at 0.02 pN/nm pulled
+# Hassinger et al. (2017) fig:pull A and fig:FvsZpA0 A: a coat of 17,593 nm^2 at 0.02 pN/nm pulled
 # uniformly over the coat toward -z, from its free tip depth (about -118 nm) to -200 nm.
 # The pull is the multiplier of the coat's mean-height constraint; the tip depth is met
 # by a secant search over that mean height.

@@ -1,4 +1,4 @@
-# Hassinger et al. (2017) Fig. 7B and S8B: hold the tip at Z = -200 nm by a coat pull
+# Hassinger et al. (2017) fig:pull B and fig:FvsZpA0 B: hold the tip at Z = -200 nm by a coat pull
 # while the coat grows; the force needed falls slightly.
 name: grow the coat while a pull holds the tip at -200 nm
 membrane: {bending_rigidity: 320, tension: 0.02, patch_radius: 400}

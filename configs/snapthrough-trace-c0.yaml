@@ -1,4 +1,5 @@
-# The snapthrough in spontaneous curvature: a 20,000 nm^2 coat at 0.02 pN/nm whose C0 grows.
+# The snapthrough in spontaneous curvature (as fig:endoCurv, which uses 31,416 nm^2:
+# snapthrough-trace-c0-31416.yaml): a 20,000 nm^2 coat at 0.02 pN/nm whose C0 grows.
 # The traced curve folds at C0 near 0.02003 1/nm (open branch ends) and 0.01820 1/nm
 # (closed branch ends); between them the unstable branch.
 name: snapthrough in C0 traced at 0.02 pN/nm

@@ -1,4 +1,4 @@
-# Hassinger et al. (2017) Fig. 3 at 0.02 pN/nm, traced: the whole S-curve of equilibria as the
+# Hassinger et al. (2017) fig:snapthrough B at 0.02 pN/nm, traced: the whole S-curve of equilibria as the
 # coat grows, the unstable branch included. The open (U) branch ends at a fold near
 # 20,084 nm^2, the unstable branch runs back to the closed-branch fold near 17,376 nm^2, and
 # the closed (Omega) branch then grows to the 5 nm neck. Every row has branch stable/unstable;
