@@ -340,17 +340,30 @@ def fig_tensionComp(ctx: Ctx):
               + [r"$\lambda_0$ = 0.002 pN/nm, " + area(lo, pl[2]) + f", neck {neck:.1f} nm"], R, zl)
     style_legend(fig, ax[1, 1], ncols=2, inside=False)
     finish(ctx, fig, "tensionComp", "profiles as the coat grows at high and low tension",
-           "C0 = 0.02 1/nm, k = 320 pN nm, 400 nm patch; the low-tension scan stops at a 5 nm neck")
+           "C0 = 0.02 1/nm, k = 320 pN nm, 400 nm patch; the low-tension scan ends at the 5 nm neck stop rule")
     A, H = lo.col("coat_area_nm2"), lo.col("tip_curvature_per_nm")
     ctx.row("tensionComp D-F", "low tension (0.002 pN/nm): smooth evolution to a closed bud, stopped at a 5 nm neck",
             "smooth, flat to closed bud; stop within 5 nm of touching (l.146, l.154)",
-            f"no fold ({len(lo.folds())} folds); 5 nm neck at {fmt_area(A[-1])} nm^2; H(0) {np.nanmin(H):.4f} to "
+            f"no fold ({len(lo.folds())} folds); {neck_words(lo, 'coat_area_nm2')}; H(0) {np.nanmin(H):.4f} to "
             f"{np.nanmax(H):.4f} 1/nm", source="coat-growth-low-tension")
     z, H = hi.col("tip_height_nm"), hi.col("tip_curvature_per_nm")
     ctx.row("tensionComp C", "high tension (0.2 pN/nm): the membrane stays nearly flat",
             "remains nearly flat as the coat grows (l.146, l.152)",
             f"z(0) {z[-1]:.1f} nm, H(0) {H[-1]:.5f} 1/nm, no neck at {fmt_area(hi.col('coat_area_nm2')[-1])} nm^2",
             source="coat-growth-high-tension")
+
+
+def neck_words(run: RunData, key: str) -> str:
+    """'5.0 nm neck at 28,617 nm^2', or where the neck passed 5 nm when the scan overshot it."""
+    x, neck = run.col(key), run.col("neck_radius_nm")
+    unit = "nm^2" if key == "coat_area_nm2" else "1/nm"
+    val = (lambda v: fmt_area(v)) if key == "coat_area_nm2" else (lambda v: f"C0 = {v:.5f}")
+    out = f"stops with a {neck[-1]:.1f} nm neck at {val(x[-1])} {unit}"
+    if neck[-1] < 4.5 and len(x) > 1 and np.isfinite(neck[-2]) and neck[-2] > 5.0:
+        c = x[-2] + (x[-1] - x[-2]) * (neck[-2] - 5.0) / (neck[-2] - neck[-1])
+        out += (f" (the neck passes 5 nm near {val(c)}: the neck-stop bisection was pre-empted by the fold "
+                f"test's flag of the closing neck)")
+    return out
 
 
 def fig_c0tensionComp(ctx: Ctx):
@@ -368,13 +381,13 @@ def fig_c0tensionComp(ctx: Ctx):
               + [r"$\lambda_0$ = 0.002 pN/nm, " + c0(lo, pl[2]) + f", neck {neck:.1f} nm"], R, zl)
     style_legend(fig, ax[1, 1], ncols=2, inside=False)
     finish(ctx, fig, "c0tensionComp", "profiles as the coat's spontaneous curvature grows",
-           "A_coat = 31,416 nm^2, k = 320 pN nm, 400 nm patch; the low-tension scan stops at a 5 nm neck")
+           "A_coat = 31,416 nm^2, k = 320 pN nm, 400 nm patch; the low-tension scan ends at the 5 nm neck stop rule")
     H = lo.col("tip_curvature_per_nm")
     jumps = [f"H(0) {f.get('tip_curvature_before_per_nm', 0):.6f} -> {f.get('tip_curvature_after_per_nm', 0):.6f}"
              for f in lo.meta.get("folds", []) if f.get("tip_curvature_after_per_nm") is not None]
     ctx.row("c0tensionComp D-F", "low tension: smooth evolution to a closed bud as C0 grows",
             "smooth, flat to closed bud (l.164, l.170)",
-            f"5 nm neck at C0 = {lo.col(key)[-1]:.5f} 1/nm; H(0) {np.nanmin(H):.4f} to {np.nanmax(H):.4f} 1/nm"
+            f"{neck_words(lo, key)}; H(0) {np.nanmin(H):.4f} to {np.nanmax(H):.4f} 1/nm"
             + (f"; the fold test's flag in the last bisection before the neck stop ({'; '.join(jumps)}) is its known "
                f"neck-closure artefact, not a snapthrough" if jumps else ", no fold"),
             source="coat-curvature-low-tension")
@@ -964,9 +977,10 @@ def fig_cusp(ctx: Ctx):
     snap = [t for t in tens if t != 0.02 and curves[t][0].jump.any()]
     ctx.row("cusp", "three regimes of H(0)(lambda0, A_coat) at C0 = 0.02 1/nm",
             "low: H(0) ~ C0; high: -> 0; intermediate: a snapthrough after a bifurcation (l.952)",
-            f"{len(tens)} tensions {tens[0]:.2g}..{tens[-1]:.2g} pN/nm; folds (an S-curve) at 0.02 pN/nm (traced), "
-            f"plain-continuation jumps also at {', '.join(f'{t:.3g}' for t in snap) or 'no other'} pN/nm "
-            f"(each a fold or a fast neck closure, see fig:phase)", source="phase-diagram sweep + coat-growth scenes")
+            f"{len(tens)} tensions {tens[0]:.2g}..{tens[-1]:.2g} pN/nm; folds (an S-curve) at 0.02 pN/nm (traced); "
+            + (f"plain-continuation jumps also at {', '.join(f'{t:.3g}' for t in snap)} pN/nm (a fold or a fast neck "
+               f"closure, see fig:phase)" if snap else "no jump at the other tensions (smooth closing below, flat above)"),
+            source="phase-diagram sweep + coat-growth scenes")
 
 
 # ============================================================================ the sweep
@@ -1064,6 +1078,27 @@ def _neck_nm(r, R0=20.0) -> Optional[float]:
 
 
 
+def stored_family(ctx: Ctx, areas, tol) -> Family:
+    """no_gradient_family, kept in OUT/runs/stiff-no-gradient.npz and reused when the areas and
+    the tolerance are the same."""
+    path = ctx.out / "runs" / "stiff-no-gradient.npz"
+    key = np.r_[np.asarray(areas, float), tol]
+    if path.exists():
+        with np.load(path, allow_pickle=False) as f:
+            if f["key"].shape == key.shape and np.array_equal(f["key"], key):
+                shapes = {float(A): (f[f"r_{i}"], f[f"z_{i}"], f[f"coat_{i}"]) for i, A in enumerate(f["shape_areas"])}
+                return Family(f["area"], f["tip_curvature"], f["energy_total"], f["energy_kH2"], shapes,
+                              0, 0.0, str(f["stopped"]) + " (reused)")
+    fam = no_gradient_family(areas, shape_at=STIFF_WINDOW, tol=tol)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    extra = {}
+    for i, (A, (r, z, coat)) in enumerate(sorted(fam.shapes.items())):
+        extra.update({f"r_{i}": r, f"z_{i}": z, f"coat_{i}": coat})
+    np.savez(path, key=key, area=fam.area, tip_curvature=fam.tip_curvature, energy_total=fam.energy_total,
+             energy_kH2=fam.energy_kH2, shape_areas=np.array(sorted(fam.shapes)), stopped=fam.stopped, **extra)
+    return fam
+
+
 def fig_stiffCoat(ctx: Ctx):
     """(A) shapes at the paper's 19,083 and 19,171 nm^2, (B) H(0) and (C) energy over the coat
     area: casmem (the energy minimizer, plain continuation) against the paper's listed shape
@@ -1074,8 +1109,7 @@ def fig_stiffCoat(ctx: Ctx):
         areas = np.r_[np.arange(12000, 18800, 800), np.arange(18800, 19500, 50), np.arange(19600, 27001, 800)]
     else:
         areas = np.r_[np.arange(10000, 18900, 200), np.arange(18900, 19400, 10), np.arange(19400, 28001, 200)]
-    fam = ctx.cache.get("family") or no_gradient_family(areas, shape_at=STIFF_WINDOW, tol=1e-6 if ctx.quick else 1e-8)
-    ctx.cache["family"] = fam
+    fam = stored_family(ctx, areas, tol=1e-6 if ctx.quick else 1e-8)
     ctx.log(f"  stiff coat without the k' terms: {len(fam.area)} points, {fam.solves} solves, {fam.seconds:.0f} s; "
             f"stopped: {fam.stopped}")
     # casmem at exactly the paper's two areas (no bistability here: a cold solve is the branch)
@@ -1187,6 +1221,7 @@ def write_table(ctx: Ctx, names, seconds: float) -> Path:
     lines = [f"# {PAPER}: the paper's numbers beside casmem's", "",
              f"Made by `python3 scripts/paper_figures.py{' --quick' if ctx.quick else ''}"
              f"{' --only ' + ' '.join(names) if set(names) != set(FIGURES) else ''}` "
+             f"{'(rows of the other figures kept from an earlier run in this folder) ' if set(names) != set(FIGURES) else ''}"
              f"({time.strftime('%Y-%m-%d')}, {seconds:.0f} s, casmem {casmem.__version__ if hasattr(casmem, '__version__') else ''}).",
              "Energies in kBT (4.114 pN nm), k = 2 kappa = 320 pN nm. Two energy columns: **casmem** is "
              "int k (H - C)^2 dA + lambda0 (A - pi R^2), the energy casmem minimizes and the SOM's eq. Ebend (l.721); "
@@ -1197,12 +1232,30 @@ def write_table(ctx: Ctx, names, seconds: float) -> Path:
              "| figure | quantity | paper (TeX line) | casmem | casmem, int kH^2 | from |",
              "|---|---|---|---|---|---|"]
     esc = lambda t: str(t).replace("|", "\\|")
-    for r in ctx.table:
-        lines.append("| " + " | ".join(esc(r[k]) for k in ("fig", "quantity", "paper", "casmem", "kh2", "source")) + " |")
-    lines += ["", "Figures: " + ", ".join(f"[{p.stem}]({p.name})" for p in ctx.made), ""]
     path = ctx.out / "paper_numbers.md"
+    fresh = ["| " + " | ".join(esc(r[k]) for k in ("fig", "quantity", "paper", "casmem", "kh2", "source")) + " |"
+             for r in ctx.table]
+    rows = kept_rows(path, names) + fresh if set(names) != set(FIGURES) else fresh
+    order = {n: i for i, n in enumerate(list(FIGURES) + ["(text)"])}
+    rows.sort(key=lambda ln: order.get(ln[2:].split(" ", 1)[0], len(order)))      # stable: the figures' order
+    lines += rows
+    made = [n for n in FIGURES if (ctx.out / f"{n}.png").exists()]
+    lines += ["", "Figures: " + ", ".join(f"[{n}]({n}.png)" for n in made), ""]
     path.write_text("\n".join(lines))
     return path
+
+
+def kept_rows(path: Path, names) -> list:
+    """The rows of an earlier table in OUT that belong to figures not redrawn now (--only)."""
+    if not path.exists():
+        return []
+    out = []
+    for ln in path.read_text().splitlines():
+        if ln.startswith("| ") and not ln.startswith(("| figure ", "|---")):
+            fig = ln[2:].split(" ", 1)[0]
+            if fig in FIGURES and fig not in names:
+                out.append(ln)
+    return out
 
 
 def main(argv=None) -> int:
