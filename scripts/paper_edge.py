@@ -17,8 +17,6 @@ import argparse
 import time
 import warnings
 
-import numpy as np
-
 import casmem
 from casmem.model import config as cfgmod
 from casmem.model.scene import Scene

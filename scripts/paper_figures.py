@@ -314,6 +314,8 @@ def finish(ctx: Ctx, fig, name: str, what: str, sub: str, curves=()):
 
 
 def describe(run: RunData, *keys) -> str:
+    """The run's parameters as it used them ('lambda0 = 0.2 pN/nm', a scanned one as a range),
+    casmem.io.plots.describe on its resolved config and rows, joined as a subtitle."""
     cfg, rows = run.cfg, run.rows
     parts = [P.describe(cfg, k, P.parameter_values(cfg, rows, k)) for k in keys]
     return P.SEPARATOR.join(parts)
@@ -719,8 +721,8 @@ def fig_highTensionBigCoat(ctx: Ctx):
                   ha="right", fontsize=7, color="0.4")
     style_legend(fig, ax[2, 0], ncols=2, inside=False)
     finish(ctx, fig, "highTensionBigCoat", "at high tension the coat can grow very large and the membrane stays flat",
-           f"lambda0 = 0.2 pN/nm, C0 = 0.02 1/nm, k = 320 pN nm, {run.cfg['membrane']['patch_radius']:g} nm patch "
-           f"(the paper does not state its patch; 2,513,274 nm^2 exceeds a 400 nm one)")
+           describe(run, "membrane.tension", "coat.spontaneous_curvature", "membrane.bending_rigidity",
+                    "membrane.patch_radius") + "; the paper does not state its patch (2,513,274 nm^2 exceeds a 400 nm one)")
     ctx.row("highTensionBigCoat", "tip height at 251,327 / 1,256,637 / 2,513,274 nm^2 of coat at 0.2 pN/nm",
             "'no substantial deformation' (l.152, l.889)", ", ".join(f"{z[i]:.1f}" for i in picks) + " nm "
             f"({run.cfg['membrane']['patch_radius']:g} nm patch)", source="large-coat-high-tension")
@@ -766,7 +768,8 @@ def fig_alphaComp(ctx: Ctx):
         ax_.axvline(200, color="0.75", lw=0.8, zorder=0)
         ax_.tick_params(labelsize=7)
     finish(ctx, fig, "alphaComp", "the patch size barely matters once it is large enough",
-           "lambda0 = 0.002 pN/nm, A_coat = 25,133 nm^2, C0 = 0.02 1/nm, k = 320 pN nm; alpha_max = 200 is a 400 nm patch")
+           describe(run, "membrane.tension", "coat.area", "coat.spontaneous_curvature", "membrane.bending_rigidity",
+                    "membrane.patch_radius") + "; alpha_max = 200 is a 400 nm patch")
     i200, i400 = int(np.argmin(abs(am - 200))), int(np.argmin(abs(am - 400)))
     d = {c: run.col(c)[i200] / run.col(c)[i400] - 1 for c in ("tip_curvature_per_nm", "tip_height_nm")}
     ctx.row("alphaComp B-D", f"alpha_max {am[i200]:.0f} against {am[i400]:.0f} (relative change)",
@@ -789,7 +792,7 @@ def fig_endoCurvHighTension(ctx: Ctx):
         shape_axes(a, R, zl, "ABCD"[k], f"$C_0$ = {c[i]:.3g} 1/nm, z(0) = {z[i]:.1f} nm")
     style_legend(fig, ax[1, 0], ncols=2, inside=False)
     finish(ctx, fig, "endoCurvHighTension", "at high tension even C0 = 0.04 1/nm gives no closed bud",
-           "lambda0 = 0.2 pN/nm, A_coat = 31,416 nm^2, k = 320 pN nm, 400 nm patch")
+           describe(run, "membrane.tension", "coat.area", "membrane.bending_rigidity", "membrane.patch_radius"))
     neck = run.col("neck_radius_nm")
     ctx.row("endoCurvHighTension", "C0 = 0.01, 0.02, 0.03, 0.04 1/nm at 0.2 pN/nm on 31,416 nm^2",
             "no closed bud up to C0 = 0.04 (l.170, l.913)",
@@ -876,8 +879,8 @@ def fig_FvsZpA0(ctx: Ctx):
         x_.set_ylabel("pulling force f (pN)", fontsize=8)
         x_.tick_params(labelsize=7)
     finish(ctx, fig, "FvsZpA0", "the pulling force",
-           "lambda0 = 0.02 pN/nm, C0 = 0.02 1/nm, k = 320 pN nm, 400 nm patch; coat pull; the force is the multiplier "
-           "of the prescribed coat height")
+           describe(pu, "membrane.tension", "coat.spontaneous_curvature", "membrane.bending_rigidity",
+                    "membrane.patch_radius") + "; coat pull: the force is the multiplier of the prescribed coat height")
     slope = np.polyfit(z, F, 1)
     lin = float(np.max(np.abs(np.polyval(slope, z) - F)) / np.ptp(F))
     ctx.row("FvsZpA0 A", "force against depth", "increases approximately linearly with depth (l.977)",
@@ -911,8 +914,8 @@ def fig_squeeze(ctx: Ctx):
         x_.set_xlabel("H(0) (1/nm)", fontsize=8)
         x_.tick_params(labelsize=7)
     finish(ctx, fig, "squeeze", "a pinch on a collar beside the coat closes the bud",
-           "lambda0 = 0.02 pN/nm, A_coat = 17,593 nm^2, C0 = 0.02 1/nm; casmem's pinch is radial (a dead load), the "
-           "paper's normal to the membrane: compare trends, not magnitudes")
+           describe(run, "membrane.tension", "coat.area", "coat.spontaneous_curvature", "load.value")
+           + "; casmem's pinch is radial (a dead load), the paper's normal to the membrane: compare trends, not magnitudes")
     Et, Ek = paper_energy(run, "total"), paper_energy(run, "kH2")
     ctx.row("squeeze C", "pinching force", "< 1 pN (l.990; normal to the membrane)",
             f"radial pinch: peak {np.nanmax(F):.2f} pN at H(0) = {H[np.nanargmax(F)]:.4f} 1/nm", source="pinch-collar")
