@@ -11,8 +11,11 @@ def add_parser(sub) -> None:
     k.add_argument("target", metavar="RUN_DIR_OR_CONFIG")
     k.add_argument("--steps", help="steps to check, e.g. 0,10,20 (default: up to 12, else ~10 evenly spaced)")
     k.add_argument("--every", type=int, help="check every Nth step (and the last)")
-    k.add_argument("--edge", choices=("natural", "paper", "both"), default="natural",
-                   help="BVP edge condition: natural (casmem's, default), paper (lambda = lambda0), both (adds the gap)")
+    k.add_argument("--edge", choices=("natural", "paper", "both"), default=None,
+                   help="BVP edge condition: default each solution's own (membrane.edge_condition); "
+                        "natural (lambda = lambda0 + k H^2) or paper (lambda = lambda0): that BVP, not judged "
+                        "if it is not the solution's own; both: the own, plus the natural - paper gap. "
+                        "With --external: the edge condition of casmem's solution and of the tension field")
     k.add_argument("--out", help="check.csv path or directory (default: the run directory, or next to --external)")
     k.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (config only)")
     k.add_argument("--external", metavar="CSV", help="an external meridian: r_nm,z_nm from the pole to the edge (or reverse)")
@@ -25,7 +28,8 @@ def add_parser(sub) -> None:
 
 
 def main(args) -> int:
-    """Returns the exit code (0 all consistent, 1 something far off or unchecked, 2 bad input)."""
+    """Returns the exit code (0 nothing far off, 1 something far off, 2 bad input; 3 with
+    --external: unchecked, casmem has no solution to compare with; 4 a report not written)."""
     from ..io.atomic import WriteFailed
     from ..verify.report import CheckError
     from . import BAD_INPUT, WRITE_FAILED
@@ -45,7 +49,7 @@ def _main(args) -> int:
     steps = parse_steps(args.steps)
     ov = overrides(args.set)
     if args.external:
-        rep = check_external(args.target, args.external, steps, args.at, args.noise, ov, args.out)
+        rep = check_external(args.target, args.external, steps, args.at, args.noise, ov, args.out, args.edge)
         print(rep.message)
         print(f"-> {rep.csv_path}")
         return rep.exit_code
