@@ -474,6 +474,8 @@ def valid_configs(draw):
         assume(lo < hi)
         if a == b:
             flat["scan.steps"] = 1
+        elif flat.get("scan.steps") == 1:       # one step with two different ends is refused
+            flat["scan.steps"] = 2
         if par in ("coat.area", "load.band_start", "load.band_width") and min(a, b) <= 0 and log:
             assume(False)
         flat.update({"scan.parameter": par, "scan.start": a, "scan.stop": b})
