@@ -74,6 +74,8 @@ SCHEMA: dict[str, Key] = {
     "mesh.degree": Key(int, 4, 1, 8, doc="Radau collocation degree"),
     "mesh.edge_cluster": Key(float, 12.0, 0.0, 1000.0, doc="node clustering at the coat edge (0: none)"),
     "mesh.adapt": Key(bool, True, doc="place nodes in the arc length of the previous solution (resolves closing necks)"),
+    "mesh.remesh_drift": Key(float, 0.15, 0.0, None, doc="keep the mesh from step to step (its nodes moving with the coat edge) until it drifts this far from equidistributing the mesh monitor on the last solution, then re-place the nodes (with mesh.adapt); 0: re-place them every step"),
+    "solver.method": Key(str, "newton", choices=("newton", "ipopt"), doc="warm steps: newton (a Newton-KKT corrector with a tangent predictor on the banded condensed NLP; IPOPT takes the first solve and any step it cannot), or ipopt for every solve"),
     "solver.tol": Key(float, 1e-10, 0.0, 1e-3, open_lo=True, doc="IPOPT tol"),
     "solver.max_iter": Key(int, 60, 1, 100000, doc="IPOPT max_iter per solve; a warm-started step that needs more is better halved"),
     "solver.max_halvings": Key(int, 6, 0, 30, doc="step halvings before a step is recorded as failed"),

@@ -90,7 +90,8 @@ class Scene:
 
     def mesh_spec(self) -> MeshSpec:
         return MeshSpec(intervals=self.get("mesh.intervals"), degree=self.get("mesh.degree"),
-                        edge_cluster=self.get("mesh.edge_cluster"), adapt=self.get("mesh.adapt"))
+                        edge_cluster=self.get("mesh.edge_cluster"), adapt=self.get("mesh.adapt"),
+                        remesh_drift=self.get("mesh.remesh_drift"))
 
     def structure(self) -> Structure:
         """Only the terms this scene (or its scan) needs."""

@@ -1,7 +1,16 @@
-"""Scene -> NLP parameters -> Solution, with warm starts and a robust first solve."""
+"""Scene -> NLP parameters -> Solution, with warm starts and a robust first solve.
+
+Warm steps (`solver.method: newton`, the default) go through the Newton-KKT fast path
+(casmem.solvers.newton) on the kept or re-placed mesh (`nodes_for`); any step it cannot take
+(a guard fired: no quick convergence, a fold passed, a bound active) is solved by IPOPT on a
+freshly adapted mesh, the reference path (`solver.method: ipopt` uses it for every solve).
+Solution.ipopt_status says which path produced a solution ("newton" for the fast path).
+"""
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import replace
+import time
 from typing import Optional
 
 import numpy as np
@@ -10,7 +19,7 @@ from .ipopt import Ipopt
 from ..model.physics import area_to_alpha
 from ..model.scene import Scene
 from ..transcription import warmstart
-from ..transcription.mesh import material_nodes, adapted_nodes
+from ..transcription.mesh import adapted_nodes, drift, material_nodes, moved_nodes
 from ..transcription.nlp import Structure, problem_for
 from ..transcription.solution import Solution
 
@@ -82,6 +91,55 @@ class SceneSolver:
             opts["max_iter"] = max_iter
         self.ipopt = ipopt_for(self.structure, opts)
         self.problem = self.ipopt.problem
+        self.method = scene.get("solver.method")
+        self._newton = None
+        self.stats = Counter()        # solves by path, fast-path failures by reason
+
+    @property
+    def newton(self):
+        """The Newton fast path of this structure (built on first use; None with solver.method ipopt)."""
+        if self._newton is None and self.method == "newton":
+            from .newton import newton_for
+            self._newton = newton_for(self.structure)
+        return self._newton
+
+    def fast(self, warm: Optional[Solution]) -> bool:
+        """Whether the fast path can start from `warm` (a converged solution of this NLP)."""
+        return (self.method == "newton" and warm is not None and warm.converged
+                and warm.structure == self.structure)
+
+    def load_stiffness(self, sol: Solution) -> Optional[float]:
+        """-dF/dt at fixed scene of a loaded solution of this NLP from the fast path's banded
+        factorization at it (casmem.solvers.newton.Newton.load_stiffness); None when the fast
+        path is off or cannot factorize there (the caller's sparse solve then)."""
+        return self.newton.load_stiffness(sol) if self.fast(sol) else None
+
+    def nodes_for(self, scene: Scene, warm: Solution):
+        """(nodes, how) for a warm step: "keep" (warm's nodes, moved with the coat edge, while
+        their drift stays within mesh.remesh_drift), "remesh" (adapted to warm's arc length) or
+        "flat" (mesh.adapt false, or a degenerate warm shape: the flat patch's nodes)."""
+        dim, spec, st = scene.dimensionless(), scene.mesh_spec(), self.structure
+        if not spec.adapt:
+            return material_nodes(dim.alpha_max, dim.alpha0, dim.gamma, spec), "flat"
+        nodes = warm.alpha_nodes
+        if (spec.remesh_drift > 0 and nodes.size == st.intervals + 1 and warm.degree == st.degree
+                and abs(nodes[-1] - dim.alpha_max) <= 1e-14 * dim.alpha_max):
+            a_old = self.problem.param(warm.p, "alpha0")
+            s_nodes = np.concatenate([[0.0], warm.s[warm.degree::warm.degree]])
+            if drift(s_nodes, nodes, a_old, dim.gamma, spec) <= spec.remesh_drift:
+                try:
+                    return moved_nodes(nodes, a_old, dim.alpha0, dim.gamma), "keep"
+                except ValueError:
+                    pass
+        return self.adapted(scene, warm)
+
+    def adapted(self, scene: Scene, warm: Solution):
+        """(nodes adapted to warm's arc length, "remesh"), or the flat patch's if warm is degenerate."""
+        dim, spec = scene.dimensionless(), scene.mesh_spec()
+        try:
+            return adapted_nodes(warmstart.s_of_alpha(warm), dim.alpha_max, dim.alpha0, dim.gamma, spec), "remesh"
+        except ValueError:   # a degenerate previous shape: the flat-patch mesh still works
+            return material_nodes(dim.alpha_max, dim.alpha0, dim.gamma, spec), "flat"
 
     def parameters(self, scene: Scene, load_target: Optional[float] = None,
                    warm: Optional[Solution] = None, nodes: Optional[np.ndarray] = None,
@@ -185,17 +243,52 @@ class SceneSolver:
 
     def _solve_raw(self, scene: Scene, warm: Optional[Solution], load_target: Optional[float]) -> Solution:
         if warm is not None and warm.converged:
-            p, nodes = self.parameters(scene, load_target, warm)
-            if scene.mesh_spec().adapt:
-                sol = self.ipopt.solve(p, *warmstart.transfer(self.problem, warm, nodes))
-            else:
-                sol = self.ipopt.solve(p, warm.w, warm.lam_g, warm.lam_x)
+            nodes, how = self.nodes_for(scene, warm)
+            p, _ = self.parameters(scene, load_target, warm, nodes=nodes)
+            tried = self.fast(warm)
+            sol = self._fast(warm, p, how) if tried else None
+            if sol is None:
+                if tried and how == "keep":
+                    # the fast path could not take the step: IPOPT's path re-places the nodes
+                    nodes, how = self.adapted(scene, warm)
+                    p, _ = self.parameters(scene, load_target, warm, nodes=nodes)
+                sol = self._ipopt_warm(p, warm, nodes, how)
         else:
             p, nodes = self.parameters(scene, load_target)
             sol = self.first_solve(scene, p, nodes)
+            self.stats["ipopt"] += 1
         if paper_edge(scene) and sol.converged:
             sol = self.edge_fixed_point(scene, sol, p)
         return sol
+
+    def _fast(self, warm: Solution, p: np.ndarray, how: str) -> Optional[Solution]:
+        """The Newton fast path from warm to p (None: it could not take the step)."""
+        t0 = time.perf_counter()
+        start = None
+        if how == "remesh":      # a linear predictor across a re-mesh is poor: the spline transfer
+            start = warmstart.transfer(self.problem, warm, p[self.problem.param_slices["alpha_nodes"]])
+        sol, reason, _ = self.newton.step(warm, p, start)
+        if sol is None:
+            self.stats["fallback_" + reason] += 1
+            self.stats["fallback_seconds"] += time.perf_counter() - t0
+            return None
+        self.stats["newton"] += 1
+        return replace(sol, seconds=time.perf_counter() - t0)
+
+    def _ipopt_warm(self, p, warm: Solution, nodes, how: str) -> Solution:
+        self.stats["ipopt"] += 1
+        if how == "remesh":
+            return self.ipopt.solve(p, *warmstart.transfer(self.problem, warm, nodes))
+        return self.ipopt.solve(p, warm.w, warm.lam_g, warm.lam_x)
+
+    def _resolve(self, p: np.ndarray, sol: Solution) -> Solution:
+        """A warm re-solve on sol's own mesh at parameters p (the paper edge's fixed point)."""
+        if self.fast(sol):
+            nxt = self._fast(sol, p, "keep")
+            if nxt is not None:
+                return nxt
+        self.stats["ipopt"] += 1
+        return self.ipopt.solve(p, sol.w, sol.lam_g, sol.lam_x)
 
     def edge_fixed_point(self, scene: Scene, sol: Solution, p: np.ndarray) -> Solution:
         """The paper's edge condition lambda(edge) = lambda0 by a fixed point on lam_e.
@@ -223,7 +316,7 @@ class SceneSolver:
             prev = (lam_e, r)
             lam_e = lam_e - r / slope
             p[ps] = lam_e
-            nxt = self.ipopt.solve(p, sol.w, sol.lam_g, sol.lam_x)
+            nxt = self._resolve(p, sol)
             secs += nxt.seconds
             iters += max(nxt.iterations, 0)
             if not nxt.converged:

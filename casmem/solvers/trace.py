@@ -65,7 +65,11 @@ class Control:
 
         Only the control row of the KKT system depends on zc (g = num - zc den), so
         K d(w, lam)/dzc = (0, ..., den); F = mu den with mu ~ 0 at a free equilibrium.
+        The fast path's banded factorization at sol gives it when at hand (SceneSolver.load_stiffness).
         """
+        fast = self.solver.load_stiffness(sol)
+        if fast is not None:
+            return fast
         import scipy.sparse.linalg as spl
         prob = self.solver.problem
         p, _ = self.solver.parameters(scene, zc, nodes=sol.alpha_nodes, lam_edge=sol.lam_edge)

@@ -22,6 +22,7 @@ class MeshSpec:
     edge_width: float = 3.0       # cluster half width in units of the tanh width
     far_field: float = 4.0        # monitor decays like 1/(1 + d/far_field) beyond the bud (R0 units)
     adapt: bool = True            # re-place nodes in the arc length of the previous solution
+    remesh_drift: float = 0.0     # keep the previous nodes while their `drift` stays below this (0: every step)
 
 
 GAMMA_REF = 20.0   # the paper's coat edge sharpness
@@ -134,3 +135,61 @@ def adapted_nodes(s_of_alpha, alpha_max: float, alpha0: float, gamma: float, spe
     if np.any(np.diff(alpha) <= 0):
         raise ValueError("adapted mesh is not monotone")
     return alpha
+
+
+# --- keeping a mesh from step to step ---------------------------------------------------------
+EDGE_BAND = 30.0     # tanh widths (1/gamma in alpha) around the coat edge that move with it
+
+
+def edge_index(nodes: np.ndarray, alpha0: float):
+    """The index of the node on the coat edge alpha0 (None: no node there)."""
+    i = int(np.argmin(np.abs(nodes - alpha0)))
+    return i if abs(nodes[i] - alpha0) <= 1e-12 * max(1.0, alpha0) else None
+
+
+def moved_nodes(nodes: np.ndarray, a_old: float, a_new: float, gamma: float) -> np.ndarray:
+    """The nodes of a kept mesh with the coat edge moved from a_old to a_new: the edge cluster
+    (EDGE_BAND tanh widths on each side) translates with it, the rest stretches linearly toward
+    the pole and the patch edge. (Moving the edge node alone makes its neighbours cross: the
+    cluster spacing is ~0.005 in alpha, a coat step ~0.04.)"""
+    if a_new == a_old:
+        return nodes
+    am = nodes[-1]
+    W = EDGE_BAND / gamma
+    wi, wo = min(W, 0.5 * a_old), min(W, 0.5 * (am - a_old))
+    phi = np.interp(nodes, [0.0, a_old - wi, a_old + wo, am], [0.0, 1.0, 1.0, 0.0])
+    out = nodes + (a_new - a_old) * phi
+    i = edge_index(nodes, a_old)
+    if i is not None:
+        out[i] = a_new
+    out[0], out[-1] = 0.0, am
+    if np.any(np.diff(out) <= 0):
+        raise ValueError("the moved mesh is not monotone")
+    return out
+
+
+def drift(s_nodes: np.ndarray, nodes: np.ndarray, alpha0: float, gamma: float, spec: MeshSpec) -> float:
+    """How far a kept mesh is from equidistributing `adapted_nodes`' monitor on a solution:
+    q = max_i |m_i / mean - 1| over the intervals on each side of the coat edge, m_i the
+    monitor's integral over interval i in that solution's arc length (s_nodes at the nodes).
+    A freshly adapted mesh has q ~ 0.2 (the monitor is equidistributed on a fine grid, then
+    mapped back to material nodes); inf when no node sits on the coat edge."""
+    N = nodes.size - 1
+    i = edge_index(nodes, alpha0) if 0.0 < alpha0 < nodes[-1] else None
+    ds = np.diff(s_nodes)
+    mid = 0.5 * (s_nodes[1:] + s_nodes[:-1])
+    amp = _edge_amplitude(gamma, spec)
+    if i is None:
+        if 0.0 < alpha0 < nodes[-1]:
+            return np.inf
+        f = lambda s: _monitor(s, -1e9, 1.0, spec, amp)
+        parts = [slice(0, N)]
+    else:
+        if not 0 < i < N:
+            return np.inf
+        width = spec.edge_width * (ds[i - 1] / (nodes[i] - nodes[i - 1])) / gamma
+        s_c = s_nodes[i]
+        f = lambda s: _monitor(s, s_c, width, spec, amp)
+        parts = [slice(0, i), slice(i, N)]
+    m = ds * (f(s_nodes[:-1]) + 4.0 * f(mid) + f(s_nodes[1:])) / 6.0
+    return max(float(np.max(np.abs(m[sl] / m[sl].mean() - 1.0))) for sl in parts)

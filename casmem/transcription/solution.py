@@ -59,6 +59,12 @@ class Solution:
     def converged(self) -> bool:     # the name the drivers use
         return self.success
 
+    @property
+    def solver(self) -> str:
+        """The path that produced it: "newton" (the fast path, casmem.solvers.newton, whose
+        backend status is "newton") or "ipopt"."""
+        return "newton" if self.ipopt_status == "newton" else "ipopt"
+
     def neck_radius(self) -> Optional[float]:
         """Radius where the meridian, having turned back (psi > pi/2), turns out again.
 
