@@ -111,17 +111,11 @@ def _finish_writing(writer, drv, status, out, plots) -> None:
 
 
 def _run(sc, drv, writer, out, status, wall, plots, failure="") -> Run:
-    from .io.rows import solution_row
     steps = drv.steps
     if writer is not None:
         rows = list(writer.rows)
     else:
-        rows = []
-        for k, st in enumerate(steps):
-            row = solution_row(st.scene, st.solution, k, st.value, st.flag)
-            if st.branch is not None:
-                row["branch"] = st.branch
-            rows.append(row)
+        rows = [drv.record(k, st)[0] for k, st in enumerate(steps)]
     eqs = [Equilibrium.from_solution(st.scene, st.solution, k, st.value, st.flag, st.branch)
            for k, st in enumerate(steps)]
     n_ok = sum(e.success for e in eqs)

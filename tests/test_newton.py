@@ -219,3 +219,33 @@ def test_tracer_stiffness_from_the_banded_factorization():
     k_sparse = sparse.stiffness(sol, sparse.scene, zc)
     assert fast.solver.load_stiffness(sol) == k_fast and sparse.solver.load_stiffness(sol) is None
     assert abs(k_fast / k_sparse - 1) < 1e-9, (k_fast, k_sparse)
+
+
+def test_error_estimate_tracks_the_true_error():
+    """est = |H_N / H_2N - 1| against a 240-interval reference: within a factor 2 (order >= 4)."""
+    from casmem.solvers.accuracy import h0_error_estimate
+    flat = {"membrane.tension": 0.02, "coat.area": 10000.0}
+    ref = SceneSolver(make_scene(**flat, **{"mesh.intervals": 240})).solve(make_scene(**flat, **{"mesh.intervals": 240}))
+    sc = make_scene(**flat, **{"mesh.intervals": 30})
+    sol = SceneSolver(sc).solve(sc)
+    true = abs(sol.tip_curvature / ref.tip_curvature - 1)
+    est = h0_error_estimate(sol)
+    assert 0.5 < est / true < 2.0, (est, true)
+
+
+def test_rows_carry_the_estimate_and_run_json_names_its_method(tmp_path):
+    import casmem
+    cfg = {"name": "estimate", "membrane": {"tension": 0.02}, "mesh": {"intervals": 30},
+           "solver": {"error_every": 3},
+           "scan": {"parameter": "coat.area", "start": 8000, "stop": 9000, "steps": 7}}
+    run = casmem.scan(cfg, out=tmp_path / "run")
+    est = [r["h0_error_estimate"] for r in run.rows]
+    assert all(isinstance(e, float) and 0 < e < 1e-3 for e in est), est
+    assert est[0] != est[3] and est[1] == est[2] == est[0] and est[4] == est[5] == est[3]
+    assert [r["solver"] for r in run.rows] == ["ipopt"] + ["newton"] * 6
+    import json
+    meta = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert "2N" in meta["h0_error_estimate"]
+    assert [s["h0_error_from_step"] for s in meta["steps"]] == [0, 0, 0, 3, 3, 3, 6]
+    memory = casmem.scan(cfg)
+    assert [r["h0_error_estimate"] for r in memory.rows] == est

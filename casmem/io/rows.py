@@ -20,7 +20,7 @@ SUMMARY_COLUMNS = [
     # beyond the contract
     "pressure_pN_per_nm2", "coat_bending_rigidity_pN_nm", "patch_radius_nm",
     "load_displacement_nm", "load_target", "volume_nm3", "kkt_residual", "flag", "message",
-    "edge_condition", "edge_work_tension_pN_per_nm",
+    "edge_condition", "edge_work_tension_pN_per_nm", "solver", "h0_error_estimate",
 ]
 
 
@@ -42,6 +42,7 @@ def solution_row(scene: Scene, sol: Solution, step: int, scan_value, flag: str =
         "edge_condition": scene.get("membrane.edge_condition"),
         "branch": "stable" if ok else "",
         "status": sol.status,
+        "solver": sol.solver,
         "iterations": sol.iterations,
         "solve_seconds": round(sol.seconds, 6),
         "kkt_residual": sol.kkt_residual,

@@ -1,7 +1,6 @@
 """A validated physical scene (from a resolved config) and its dimensionless form."""
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass
 
@@ -66,10 +65,14 @@ class Scene:
         return out
 
     def with_value(self, key: str, value: float) -> "Scene":
-        cfg = copy.deepcopy(self.cfg)
-        node = cfg
+        """A scene with one value changed. Only the mappings on the key's path are copied (the
+        rest is shared: a Scene's cfg is never modified in place); a deep copy cost ~0.3 ms,
+        which a 1 ms continuation step notices."""
         parts = key.split(".")
+        cfg = dict(self.cfg)
+        node = cfg
         for p in parts[:-1]:
+            node[p] = dict(node[p])
             node = node[p]
         node[parts[-1]] = float(value)
         return Scene(cfg)

@@ -136,6 +136,9 @@ class Driver:
     def run(self):
         """Walk the scan; with a resumed writer, continue from its last finished step."""
         records = getattr(self.writer, "records", None) or []
+        if self.writer is not None and self.scene.get("solver.error_every"):
+            from .accuracy import METHOD
+            self.writer.meta["h0_error_estimate"] = METHOD
         state = self.restore(records) if records else None
         with self._interrupts:
             try:
@@ -164,8 +167,26 @@ class Driver:
         """Kept aside until the next step is recorded: an interrupted step leaves no trace."""
         self._pending_folds.append(fold)
 
+    def estimate_error(self, step: Step, k: int) -> None:
+        """step.meta's h0_error_estimate (casmem.solvers.accuracy): computed every
+        solver.error_every steps and on flagged steps, carried from the last estimate between
+        (a function of the recorded solutions only, so a resumed run writes the same)."""
+        every = self.scene.get("solver.error_every")
+        if not every or not step.solution.converged:
+            return
+        last = next((s for s in reversed(self.steps[:k]) if "h0_error_estimate" in s.meta), None)
+        flagged = any(w in step.flag.split() for w in ("jump", "stop"))
+        if last is None or k % every == 0 or flagged:
+            from .accuracy import h0_error_estimate
+            step.meta["h0_error_estimate"] = h0_error_estimate(step.solution, self.scene.ipopt_options())
+            step.meta["h0_error_from_step"] = k
+        else:
+            step.meta["h0_error_estimate"] = last.meta["h0_error_estimate"]
+            step.meta["h0_error_from_step"] = last.meta["h0_error_from_step"]
+
     def emit(self, step: Step, state: dict) -> None:
         """Record one step (and the folds found on the way to it) with the loop state after it."""
+        self.estimate_error(step, len(self.steps))
         folds, self._pending_folds = self._pending_folds, []
         self.folds.extend(folds)
         self.steps.append(step)
@@ -180,6 +201,7 @@ class Driver:
 
     def amend_last(self, step: Step, state: dict) -> None:
         """Replace the last recorded step (the tracer's switch of control re-solves it)."""
+        self.estimate_error(step, len(self.steps) - 1)
         self.steps[-1] = step
         if self.writer is not None:
             k = len(self.steps) - 1
@@ -191,6 +213,8 @@ class Driver:
         row = solution_row(step.scene, sol, k, step.value, step.flag)
         if step.branch is not None:
             row["branch"] = step.branch
+        if "h0_error_estimate" in step.meta:
+            row["h0_error_estimate"] = step.meta["h0_error_estimate"]
         prof = profile_arrays(step.scene, sol) if sol.converged else None
         meta = {"step": k, "scan_value": step.value, "status": sol.status, "ipopt_status": sol.ipopt_status,
                 "message": sol.message, "iterations": sol.iterations, "seconds": sol.seconds,

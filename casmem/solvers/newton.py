@@ -317,17 +317,19 @@ class Newton:
 
         start: None (same mesh: tangent predictor from warm, then sub-steps) or Problem's
         (w, lam_g, lam_x) on new nodes (a spline transfer; a linear predictor across a re-mesh
-        is poor), corrected with a looser first iteration."""
+        is poor), corrected with a looser first iteration; if that fails, the predictor and
+        sub-steps again, the node move being a parameter change like any other."""
         t0 = time.perf_counter()
         st = self.state(warm)
         if st is None:
             return None, "singular", time.perf_counter() - t0
         iters = 0
+        res = None
         if start is not None:
             z0, lam0 = self.cp.from_original(*start, p)
             res = self.correct(self.pack(z0, lam0), p, first_growth=10.0, max_iter=self.max_iter + 2)
             iters += res.iterations
-        else:
+        if res is None or not res.converged:     # (after a re-mesh: the node move as a parameter)
             for n_sub in substeps:
                 u, fac, p_from = st.u, st.fac, st.p
                 for k in range(1, n_sub + 1):

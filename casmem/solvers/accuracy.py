@@ -1,0 +1,85 @@
+"""Accuracy: the a-posteriori error estimate of H(0) and the mesh that `solver.accuracy` asks for.
+
+Estimate (every summary row, column h0_error_estimate): the same step re-solved on the mesh
+with every interval halved (2N intervals, the same degree, each interval split at its arc-length
+midpoint; the same NLP parameters otherwise: coat, load target, edge work), from the spline
+transfer of the solution, by the Newton corrector (IPOPT if it cannot):
+
+    est = |H_N(0) / H_2N(0) - 1|.
+
+Collocation converges at order p >= 4 in H(0) at degree >= 3 (tests/test_convergence.py), so
+H_2N is 2^p times closer to the converged H(0) than H_N, and est is within a factor
+1 +- 2^-p of the true discretization error in the asymptotic range (scripts/bench_speed.py
+measures the ratio against converged shape equations). It costs about one step on twice the
+mesh, so it is computed every `solver.error_every` steps (and on flagged steps: jump, stop);
+the rows in between carry the last estimate (`h0_error_from_step` in run.json's steps says
+which step it was computed at).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Optional
+
+import numpy as np
+
+from ..transcription import warmstart
+from ..transcription.collocation import lagrange_eval, radau
+from ..transcription.nlp import problem_for
+from ..transcription.solution import Solution
+
+METHOD = ("|H_N(0) / H_2N(0) - 1|: the step re-solved on its mesh with every interval halved "
+          "(2N x degree, same NLP parameters), Newton from the spline transfer (IPOPT if it "
+          "cannot); computed every solver.error_every steps and on flagged steps, the rows "
+          "between carry the last estimate (steps[].h0_error_from_step)")
+
+
+def refined_nodes(sol: Solution) -> np.ndarray:
+    """sol's material nodes with every interval split at its arc-length midpoint (2N + 1)."""
+    d = sol.degree
+    tau = radau(d)[0]
+    n = sol.alpha_nodes.size - 1
+    pts = sol.alpha.reshape(-1)[1:].reshape(n, d)                     # the Radau points
+    start = np.concatenate([[0.0], pts[:-1, -1]])
+    vals = np.hstack([start[:, None], pts])
+    mid = lagrange_eval(tau, vals, np.array([0.5]))[:, 0]
+    nodes = sol.alpha_nodes
+    out = np.empty(2 * n + 1)
+    out[0::2] = nodes
+    out[1::2] = mid
+    if np.any(np.diff(out) <= 0):        # a wild polynomial: split in alpha instead
+        out[1::2] = 0.5 * (nodes[:-1] + nodes[1:])
+    return out
+
+
+def refined_solve(sol: Solution, ipopt_options: Optional[dict] = None) -> Optional[Solution]:
+    """sol's step on the refined mesh (refined_nodes), or None if neither path converges."""
+    from .newton import newton_for
+    st = sol.structure
+    st2 = replace(st, intervals=2 * st.intervals)
+    prob, prob2 = problem_for(st), problem_for(st2)
+    nodes2 = refined_nodes(sol)
+    p2 = np.zeros(max(s.stop for s in prob2.param_slices.values()))
+    for name, sl in prob.param_slices.items():
+        p2[prob2.param_slices[name]] = nodes2 if name == "alpha_nodes" else sol.p[sl]
+    start = warmstart.transfer(prob2, sol, nodes2)
+    nk = newton_for(st2)
+    res = nk.correct(nk.pack(*nk.cp.from_original(*start, p2)), p2, first_growth=10.0, max_iter=10)
+    if res.converged:
+        z, lam = nk.unpack(res.u)
+        if nk.cp.bounds_ok(z):
+            w, lam_g, lam_x = nk.cp.to_original(z, lam, p2)
+            return prob2.read(w, lam_g, lam_x, p2, "ok", "converged (Newton-KKT)", "newton",
+                              res.iterations, 0.0, res.residual)
+    from .scene_solver import ipopt_for
+    fine = ipopt_for(st2, dict(ipopt_options or {})).solve(p2, *start)
+    return fine if fine.converged else None
+
+
+def h0_error_estimate(sol: Solution, ipopt_options: Optional[dict] = None) -> float:
+    """est = |H_N(0) / H_2N(0) - 1| (module docstring); nan if the refined solve fails."""
+    if not sol.converged:
+        return float("nan")
+    fine = refined_solve(sol, ipopt_options)
+    if fine is None or fine.tip_curvature == 0.0:
+        return float("nan")
+    return abs(sol.tip_curvature / fine.tip_curvature - 1.0)
