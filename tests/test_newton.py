@@ -233,6 +233,15 @@ def test_error_estimate_tracks_the_true_error():
     assert 0.5 < est / true < 2.0, (est, true)
 
 
+def test_estimates_are_computed_more_often_while_they_change():
+    from casmem.solvers.driver import estimate_due
+    steady = [(0, 1e-9), (1, 1.1e-9), (3, 1.2e-9)]
+    assert [estimate_due(k, steady, 10) for k in (4, 6, 7)] == [False, False, True]
+    assert estimate_due(11, steady + [(7, 1.3e-9)], 10) is False and estimate_due(15, steady + [(7, 1.3e-9)], 10)
+    jumping = [(0, 1e-9), (4, 5e-9)]
+    assert estimate_due(5, jumping, 10) and estimate_due(5, steady, 10, flag="stop")
+
+
 def test_rows_carry_the_estimate_and_run_json_names_its_method(tmp_path):
     import casmem
     cfg = {"name": "estimate", "membrane": {"tension": 0.02}, "mesh": {"intervals": 30},
@@ -241,11 +250,12 @@ def test_rows_carry_the_estimate_and_run_json_names_its_method(tmp_path):
     run = casmem.scan(cfg, out=tmp_path / "run")
     est = [r["h0_error_estimate"] for r in run.rows]
     assert all(isinstance(e, float) and 0 < e < 1e-3 for e in est), est
-    assert est[0] != est[3] and est[1] == est[2] == est[0] and est[4] == est[5] == est[3]
     assert [r["solver"] for r in run.rows] == ["ipopt"] + ["newton"] * 6
     import json
     meta = json.loads((tmp_path / "run" / "run.json").read_text())
     assert "2N" in meta["h0_error_estimate"]
-    assert [s["h0_error_from_step"] for s in meta["steps"]] == [0, 0, 0, 3, 3, 3, 6]
+    src = [s["h0_error_from_step"] for s in meta["steps"]]
+    assert src[0] == 0 and len(set(src)) < len(src)                 # computed, and carried
+    assert all(0 <= k - j < 3 and est[k] == est[j] for k, j in enumerate(src))
     memory = casmem.scan(cfg)
     assert [r["h0_error_estimate"] for r in memory.rows] == est

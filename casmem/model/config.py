@@ -77,7 +77,7 @@ SCHEMA: dict[str, Key] = {
     "mesh.remesh_drift": Key(float, 0.15, 0.0, None, doc="keep the mesh from step to step (its nodes moving with the coat edge) until it drifts this far from equidistributing the mesh monitor on the last solution, then re-place the nodes (with mesh.adapt); 0: re-place them every step"),
     "solver.method": Key(str, "newton", choices=("newton", "ipopt"), doc="warm steps: newton (a Newton-KKT corrector with a tangent predictor on the banded condensed NLP; IPOPT takes the first solve and any step it cannot), or ipopt for every solve"),
     "solver.tol": Key(float, 1e-10, 0.0, 1e-3, open_lo=True, doc="IPOPT tol"),
-    "solver.error_every": Key(int, 10, 0, 100000, doc="every this many steps (and on flagged ones) the step is re-solved on the mesh with every interval halved for the a-posteriori error estimate of H(0) in summary.csv (h0_error_estimate; the rows between carry the last one); 0: no estimate"),
+    "solver.error_every": Key(int, 10, 0, 100000, doc="the a-posteriori error estimate of H(0) in summary.csv (h0_error_estimate: the step re-solved on the mesh with every interval halved) is computed at most this many steps apart (more often while it changes fast; the rows between carry the last one); 0: no estimate"),
     "solver.max_iter": Key(int, 60, 1, 100000, doc="IPOPT max_iter per solve; a warm-started step that needs more is better halved"),
     "solver.max_halvings": Key(int, 6, 0, 30, doc="step halvings before a step is recorded as failed"),
     "solver.jump_threshold": Key(float, 0.05, 0.0, None, open_lo=True, doc="relative change in tip curvature/height that triggers the fold test"),

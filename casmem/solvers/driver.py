@@ -12,6 +12,8 @@ import threading
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
+import numpy as np
+
 from ..io.rows import profile_arrays, solution_row
 from ..model.scene import Scene
 from ..result import Fold
@@ -168,21 +170,21 @@ class Driver:
         self._pending_folds.append(fold)
 
     def estimate_error(self, step: Step, k: int) -> None:
-        """step.meta's h0_error_estimate (casmem.solvers.accuracy): computed every
-        solver.error_every steps and on flagged steps, carried from the last estimate between
-        (a function of the recorded solutions only, so a resumed run writes the same)."""
+        """step.meta's h0_error_estimate (casmem.solvers.accuracy), computed when due
+        (`estimate_due`), else carried from the last one; a function of the recorded steps
+        only, so a resumed run writes the same."""
         every = self.scene.get("solver.error_every")
         if not every or not step.solution.converged:
             return
-        last = next((s for s in reversed(self.steps[:k]) if "h0_error_estimate" in s.meta), None)
-        flagged = any(w in step.flag.split() for w in ("jump", "stop"))
-        if last is None or k % every == 0 or flagged:
+        done = [(j, s.meta["h0_error_estimate"]) for j, s in enumerate(self.steps[:k])
+                if s.meta.get("h0_error_from_step") == j]
+        if estimate_due(k, done, every, step.flag):
             from .accuracy import h0_error_estimate
             step.meta["h0_error_estimate"] = h0_error_estimate(step.solution, self.scene.ipopt_options())
             step.meta["h0_error_from_step"] = k
         else:
-            step.meta["h0_error_estimate"] = last.meta["h0_error_estimate"]
-            step.meta["h0_error_from_step"] = last.meta["h0_error_from_step"]
+            j, e = done[-1]
+            step.meta["h0_error_estimate"], step.meta["h0_error_from_step"] = e, j
 
     def emit(self, step: Step, state: dict) -> None:
         """Record one step (and the folds found on the way to it) with the loop state after it."""
@@ -233,6 +235,20 @@ class Driver:
                             m.get("flag", ""), branch=rec["row"].get("branch") or None, meta=extra))
         self.folds = [Fold.from_dict(f) for f in self.writer.folds]
         return out
+
+
+def estimate_due(k: int, done: list, every: int, flag: str = "") -> bool:
+    """Whether step k computes its error estimate: the first, jump and stop rows, and then at
+    a gap that doubles (1, 2, 4, ... up to `every`) while the last two estimates agree within a
+    factor 2, and falls back to 1 when they do not (a closing neck: the error grows fast).
+    `done`: the (step, estimate) pairs computed so far."""
+    if not done or any(w in flag.split() for w in ("jump", "stop")):
+        return True
+    (k2, e2) = done[-1]
+    gap = k2 - done[-2][0] if len(done) > 1 else 1
+    e1 = done[-2][1] if len(done) > 1 else e2
+    steady = np.isfinite(e1) and np.isfinite(e2) and min(e1, e2) > 0 and max(e1, e2) <= 2 * min(e1, e2)
+    return k - k2 >= (min(2 * gap, every) if steady else 1)
 
 
 _BASE_META = {"step", "scan_value", "status", "ipopt_status", "message", "iterations", "seconds",

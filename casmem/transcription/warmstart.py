@@ -31,14 +31,31 @@ def s_of_alpha(sol: Solution):
     return f
 
 
+def evaluate(sol: Solution, vals: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """A field of `sol` (its values at the pole and the collocation points, like sol.x) at arc
+    lengths S in [0, s_edge], on its own collocation polynomials (degree d per interval)."""
+    d = sol.degree
+    tau = radau(d)[0]
+    s_nodes = np.concatenate([[0.0], sol.s[d::d]])
+    n = s_nodes.size - 1
+    k = np.clip(np.searchsorted(s_nodes, S, side="right") - 1, 0, n - 1)
+    t = (S - s_nodes[k]) / (s_nodes[k + 1] - s_nodes[k])
+    out = np.zeros(np.shape(S))
+    for j in range(d + 1):          # Lagrange basis j on tau
+        others = np.delete(tau, j)
+        basis = np.prod([(t - o) / (tau[j] - o) for o in others], axis=0)
+        out += basis * vals[k * d + j]
+    return out
+
+
 def transfer(prob: Problem, sol: Solution, nodes: np.ndarray):
     """(w, lam_g, lam_x): a warm start on new material nodes, resampling the previous curve in
-    arc length. `sol` may come from another mesh size or degree (mesh refinement).
+    arc length on its own collocation polynomials. `sol` may come from another mesh size or
+    degree (mesh refinement).
 
     Collocation multipliers are w_j times the costates, so lam_ij / w_j is interpolated in s;
     the area multipliers (the tension field) in alpha.
     """
-    from scipy.interpolate import CubicSpline
     N, d = prob.structure.intervals, prob.structure.degree
     wq = radau(d)[4]
     s_new = s_of_alpha(sol)(nodes)
@@ -47,8 +64,7 @@ def transfer(prob: Problem, sol: Solution, nodes: np.ndarray):
     inside = S <= s_e
 
     def resample(vals, beyond):
-        out = CubicSpline(sol.s, vals)(np.minimum(S, s_e))
-        return np.where(inside, out, beyond)
+        return np.where(inside, evaluate(sol, vals, np.minimum(S, s_e)), beyond)
     w0 = np.empty(prob.n_variables)
     w0[0] = sol.w[0]
     vs = prob.var_slices
