@@ -47,7 +47,8 @@ from ..transcription.nlp import Problem, Structure, problem_for
 from ..transcription.solution import Solution
 
 TOL = 1e-10            # |R|_inf that ends the corrector
-MAX_ITER = 6
+MAX_ITER = 10          # iterations of the corrector (chord or Newton)
+WATCHDOG = 2           # Newton steps without halving the best residual before giving up
 SUBSTEPS = (1, 2, 4, 8)
 BACKEND_STATUS = "newton"     # Solution.ipopt_status of a solution from this path
 
@@ -143,9 +144,17 @@ class StageKKT:
         self.scatter_k = np.where(ok, self.kl + self.ku + i_all - j_all + j_all * self.ldab, dump)
         self.k_edge = self.kl + self.ku + self.ix_edge * self.ldab   # the edge work's -lam_e
         self._lam_edge = cp.param_slices["lam_edge"].start
+        self._q_last = None
 
     def stage_q(self, p: np.ndarray) -> np.ndarray:
-        return self.cp.stage_parameters(p).ravel(order="F")
+        """The stage parameters of p, flattened as the mapped functions take them (the last
+        one is kept: a corrector evaluates many residuals at the same p)."""
+        last = self._q_last
+        if last is not None and np.array_equal(last[0], p):
+            return last[1]
+        q = self.cp.stage_parameters(p).ravel(order="F")
+        self._q_last = (p.copy(), q)
+        return q
 
     def _load(self, u, q, f):
         uz = np.append(u, 0.0)                             # index n: a fixed value (0)
@@ -185,7 +194,7 @@ class StageKKT:
         f = self.f_dq
         q0 = self.stage_q(p)
         self._load(u, q0, f)
-        f.args[-1][:] = self.stage_q(p + dp) - q0
+        f.args[-1][:] = self.cp.stage_parameters(p + dp).ravel(order="F") - q0
         (rg,) = f()
         return self._residual(rg, u, dp[self._lam_edge])
 
@@ -281,34 +290,57 @@ class Newton:
         """Tangent predictor u + du/dp (p_new - p_old), K factorized at (or next to) u."""
         return u - solve(self.kkt, fac, self.kkt.dRdp(u, p_old, p_new - p_old))
 
-    def correct(self, u0: np.ndarray, p: np.ndarray, first_growth: float = 0.5,
-                max_iter: Optional[int] = None, tol: Optional[float] = None) -> Corrected:
-        """Newton on R(u; p) = 0 from u0, full steps: the residual must fall by half per
-        iteration (the first may grow by `first_growth`: from a transferred start it often
-        grows once, then converges quadratically)."""
+    def correct(self, u0: np.ndarray, p: np.ndarray, first_growth: float = 10.0,
+                max_iter: Optional[int] = None, tol: Optional[float] = None,
+                fac: Optional[tuple] = None) -> Corrected:
+        """Newton on R(u; p) = 0 from u0, full steps.
+
+        Chord iterations first: K factorized elsewhere (`fac`, e.g. at the warm solution, or
+        the last fresh factorization) is reused while it contracts the residual by 4x or more
+        per iteration (a step of the predictor's size changes K by ~1e-2, so three chord steps
+        take the predictor's 1e-6 to 1e-12 for the price of one factorization); otherwise K is
+        factorized afresh at the iterate and a Newton step taken, which must halve the residual
+        (the first may grow by `first_growth`: from a transferred start it often grows once,
+        then converges quadratically)."""
         max_iter = self.max_iter if max_iter is None else max_iter
         tol = self.tol if tol is None else tol
         e = self.kkt
         u = u0.copy()
-        it = 0
-        R, mat = e.residual_and_matrix(u, p)
-        r = float(np.abs(R).max())
-        fac = None
+        it = newton_steps = since_best = 0
+        R = e.residual(u, p)
+        r = r_best = float(np.abs(R).max())
         while not r <= tol:
             if it >= max_iter or not np.isfinite(r):
                 return Corrected(False, "max_iter" if np.isfinite(r) else "diverging", it, r, u, fac)
-            fac, _ = factorize(e, mat)
-            if fac is None:
-                return Corrected(False, "singular", it, r, u, fac)
-            u = u - solve(e, fac, R)
-            it += 1
-            R = e.residual(u, p)
-            r_new = float(np.abs(R).max())
-            if not np.isfinite(r_new) or (r_new > (first_growth if it == 1 else 0.5) * r and r_new > tol):
-                return Corrected(False, "diverging", it, r_new, u, fac)
-            r = r_new
-            if r > tol:
+            chord = fac is not None
+            if not chord:
                 R, mat = e.residual_and_matrix(u, p)
+                fac, _ = factorize(e, mat)
+                if fac is None:
+                    return Corrected(False, "singular", it, r, u, fac)
+            u_new = u - solve(e, fac, R)
+            R_new = e.residual(u_new, p)
+            r_new = float(np.abs(R_new).max())
+            if chord:
+                if not (r_new <= 0.25 * r) and r_new > tol:    # poor contraction: Newton from u
+                    fac = None
+                    continue
+            else:
+                newton_steps += 1
+                # the max-norm of R is no merit function near a closing neck (rows of very
+                # different scales): it may rise for an iteration or two on the way; the
+                # watchdog allows that, but no growth beyond `first_growth` times the best
+                # residual so far, and a new best within WATCHDOG Newton steps
+                if not np.isfinite(r_new) or r_new > first_growth * r_best and r_new > tol:
+                    return Corrected(False, "diverging", it + 1, r_new, u_new, fac)
+            it += 1
+            u, R, r = u_new, R_new, r_new
+            if r < 0.5 * r_best:
+                r_best, since_best = r, 0
+            else:
+                since_best += 1
+                if since_best > WATCHDOG and r > tol:
+                    return Corrected(False, "diverging", it, r, u, fac)
         return Corrected(True, "converged", it, r, u, fac)
 
     def step(self, warm: Solution, p: np.ndarray, start=None, substeps=SUBSTEPS):
@@ -334,7 +366,7 @@ class Newton:
                 u, fac, p_from = st.u, st.fac, st.p
                 for k in range(1, n_sub + 1):
                     p_to = p if k == n_sub else st.p + (p - st.p) * (k / n_sub)
-                    res = self.correct(self.predict(u, fac, p_from, p_to), p_to)
+                    res = self.correct(self.predict(u, fac, p_from, p_to), p_to, fac=fac)
                     iters += res.iterations
                     if not res.converged:
                         break
