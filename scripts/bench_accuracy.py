@@ -1,20 +1,22 @@
-"""Run time versus error of the casmem NLP (warm-started re-solve, as in continuation) and of
-scipy solve_bvp (casmem.bvp, natural edge, warm-started from a nearby NLP solution).
+"""Mesh convergence of H(0) and the cost of a warm step: the data behind `solver.accuracy`.
 
-Scenes: coat growing at lambda0 = 0.002 and 0.02 pN/nm, coat areas 10000 and 18000 nm^2
-(C0 = 0.02 1/nm, defaults otherwise). Error = |H(0) / H_ref(0) - 1| with H_ref from the NLP
-at 960 intervals, degree 4, IPOPT tol 1e-12 (checked against solve_bvp at tol 1e-8).
+For each scene (coat growth at lambda0 = 0.002, 0.02, 0.2 pN/nm; open buds of 10,000 and
+18,000-20,000 nm^2; C0 = 0.02 1/nm, defaults otherwise) and mesh (intervals x Radau degree),
+the relative error of H(0) against a 960 x 6 reference (every solution Newton-polished to
+|R| <= 1e-12 on its own mesh, so the solver's tolerance does not enter; the reference agrees
+with 640 x 6 to ~1e-11), and the CPU time of one warm continuation step (+100 nm^2, the
+default fast path from a warm step's solution, kept mesh, best of 5).
 
-    PYTHONPATH=. python scripts/bench_accuracy.py [--quick]
+    PYTHONPATH=. python3 scripts/bench_accuracy.py [--quick] [--out results/bench_accuracy]
 
-Writes results/bench/bench_accuracy.csv and results/bench/bench_accuracy.png and prints a
-markdown table.
+Writes convergence.json and convergence.md (and prints them); the worst error over the scenes
+per mesh is casmem.transcription.mesh.CONVERGENCE, from which `solver.accuracy` picks the
+cheapest mesh (paste the printed table there after a rerun).
 """
 from __future__ import annotations
 
 import argparse
-import csv
-import math
+import json
 import os
 import sys
 import time
@@ -23,153 +25,119 @@ import numpy as np
 
 from casmem.model import config as cfgmod
 from casmem.model.scene import Scene
+from casmem.solvers.newton import newton_for
 from casmem.solvers.scene_solver import SceneSolver
-from casmem.verify.bvp import solve_shape_bvp
-from casmem.verify.bvp import guess_from_solution
 
-TENSIONS = (0.002, 0.02)
-AREAS = (10000.0, 18000.0)
-INTERVALS = (30, 60, 120, 240, 480)
-DEGREES = (2, 3, 4)
-BVP_TOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
-REF = (960, 4)
-REF_TOL = 1e-12      # IPOPT tol of the reference solve (the others: the default 1e-10)
-STEP = 100.0          # nm^2: the warm start is the solution at coat.area - STEP
-REPEAT = 3            # timing: best of REPEAT identical warm re-solves
+SCENES = ((0.002, 10000.0), (0.002, 20000.0), (0.02, 10000.0), (0.02, 18000.0), (0.2, 10000.0))
+DEGREES = (2, 3, 4, 5, 6)
+INTERVALS = (15, 20, 30, 40, 60, 80, 120, 160, 240, 320)
+REF = (960, 6)
+STEP = 100.0
 
 
-def scene(tension, area, n, d):
-    flat = {"membrane.tension": tension, "coat.area": area, "mesh.intervals": n, "mesh.degree": d}
-    if (n, d) == REF:
-        # the default IPOPT tol 1e-10 leaves an O(N) 1.5e-9 (480) .. 3e-9 (960) error in H(0);
-        # 1e-12 brings the reference to ~1e-11 of solve_bvp (tol 1e-8)
-        flat["solver.tol"] = REF_TOL
-    return Scene(cfgmod.resolve({}, flat))
+def scene(tension, area, n, d) -> Scene:
+    return Scene(cfgmod.resolve({}, {"membrane.tension": tension, "coat.area": area, "mesh.intervals": n,
+                                     "mesh.degree": d, "solver.tol": 1e-12, "solver.max_iter": 200,
+                                     "solver.error_every": 0}))
 
 
-def reach(tension, area, n, d, cache):
-    """A converged solution at `area` on mesh (n, d): a first solve, or a coat-area
-    continuation from 10000 nm^2 if that fails (memoized per scene and mesh)."""
-    key = (tension, area, n, d)
-    if key in cache:
-        return cache[key]
-    sc = scene(tension, area, n, d)
-    solver = SceneSolver(sc)
-    sol = solver.solve(sc)
-    if not sol.converged:
+def polished(ss: SceneSolver, sol):
+    """sol Newton-converged to |R| <= 1e-12 on its own mesh (H(0) without solver error)."""
+    nk = newton_for(ss.structure)
+    st = nk.state(sol)
+    res = nk.correct(st.u, sol.p, tol=1e-12, fac=st.fac)
+    if not res.converged:
+        return sol
+    z, lam = nk.unpack(res.u)
+    w, lg, lx = nk.cp.to_original(z, lam, sol.p)
+    return ss.problem.read(w, lg, lx, sol.p, "ok", "", "newton", 0, 0.0, res.residual)
+
+
+def reach(tension, area, n, d):
+    """(solver, solution at area - STEP, solution at area) on mesh n x d (the first a warm step
+    itself, so that the timed step from it keeps its mesh, as most continuation steps do)."""
+    sc = scene(tension, area - 2 * STEP, n, d)
+    ss = SceneSolver(sc)
+    sol = ss.solve(sc)
+    if not sol.converged:             # a continuation from 10,000 nm^2
         sol = None
-        for a in np.linspace(min(10000.0, area), area, max(2, int(abs(area - 10000.0) / 1000) + 1)):
-            sc_a = scene(tension, float(a), n, d)
-            nxt = solver.solve(sc_a, sol)
-            if not nxt.converged:
-                raise RuntimeError(f"no solution at {key}: {nxt.message}")
-            sol = nxt
-    cache[key] = sol
-    return sol
+        for a in np.linspace(10000.0, area - 2 * STEP, 9):
+            sol = ss.solve(scene(tension, float(a), n, d), sol)
+            if not sol.converged:
+                return ss, None, None
+    sol = ss.solve(scene(tension, area - STEP, n, d), sol)
+    if not sol.converged:
+        return ss, None, None
+    at = scene(tension, area, n, d)
+    return ss, sol, ss.solve(at, sol)
 
 
-def timed_nlp(tension, area, n, d, cache):
-    warm = reach(tension, area - STEP, n, d, cache)
-    sc = scene(tension, area, n, d)
-    solver = SceneSolver(sc)
-    best, sol = math.inf, None
-    for _ in range(REPEAT):
-        t = time.perf_counter()
-        sol = solver.solve(sc, warm)
-        best = min(best, time.perf_counter() - t)
-    return sol, best
+def step_seconds(ss, tension, area, n, d, warm, repeats=5) -> float:
+    at = scene(tension, area, n, d)
+    best = np.inf
+    for _ in range(repeats):
+        t = time.process_time()
+        ss.solve(at, warm)
+        best = min(best, time.process_time() - t)
+    return best
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="one scene, fewer meshes")
-    ap.add_argument("--out", default="results/bench")
+    ap.add_argument("--quick", action="store_true", help="two scenes, degree 4 and 6, few meshes")
+    ap.add_argument("--out", default="results/bench_accuracy")
     args = ap.parse_args(argv)
-    tensions, areas, intervals = TENSIONS, AREAS, INTERVALS
+    scenes, degrees, intervals = SCENES, DEGREES, INTERVALS
     if args.quick:
-        tensions, areas, intervals = (0.02,), (10000.0,), (30, 120)
+        scenes, degrees, intervals = SCENES[2:4], (4, 6), (30, 60, 120)
     os.makedirs(args.out, exist_ok=True)
-    cache: dict = {}
     rows = []
-    for lam in tensions:
-        for area in areas:
-            ref, ref_t = timed_nlp(lam, area, *REF, cache)
-            assert ref.converged, ref.message      # "acceptable" at tol 1e-12
-            h_ref = ref.tip_curvature
-            dim = scene(lam, area, *REF).dimensionless()
-            # the BVP's warm start: the NLP at the neighbouring coat area (240 x 4)
-            g = guess_from_solution(reach(lam, area - STEP, 240, 4, cache))
-            check = solve_shape_bvp(dim, g, edge="natural", tol=1e-8)
-            ref_vs_bvp = abs(h_ref / check.tip_curvature - 1)
-            print(f"lambda0={lam} area={area:g}: H_ref(0) R0 = {h_ref:.12f}, "
-                  f"y_ref(0)/R0 = {ref.tip_height:.9f}; solve_bvp tol 1e-8 (status {check.code}) "
-                  f"differs by {ref_vs_bvp:.1e} (rel.)", flush=True)
-            rows.append(dict(tension=lam, area=area, method="nlp_ref", intervals=REF[0],
-                             degree=REF[1], tol="", seconds=ref_t, ipopt_seconds=ref.seconds,
-                             iterations=ref.iterations, nodes="", status=ref.status,
-                             H0=ref.tip_curvature, rel_error=0.0, ref_vs_bvp=ref_vs_bvp))
-            for d in DEGREES:
-                for n in intervals:
-                    sol, t = timed_nlp(lam, area, n, d, cache)
-                    rows.append(dict(tension=lam, area=area, method="nlp", intervals=n, degree=d,
-                                     tol="", seconds=t, ipopt_seconds=sol.seconds,
-                                     iterations=sol.iterations, nodes="", status=sol.status,
-                                     H0=sol.tip_curvature,
-                                     rel_error=abs(sol.tip_curvature / h_ref - 1), ref_vs_bvp=""))
-            for tol in BVP_TOLS:
-                r = solve_shape_bvp(dim, g, edge="natural", tol=tol)
-                rows.append(dict(tension=lam, area=area, method="bvp", intervals="", degree="",
-                                 tol=tol, seconds=r.seconds, ipopt_seconds="", iterations="",
-                                 nodes=r.n_nodes, status=r.code, H0=r.tip_curvature,
-                                 rel_error=abs(r.tip_curvature / h_ref - 1), ref_vs_bvp=""))
-    path = os.path.join(args.out, "bench_accuracy.csv")
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    print(f"wrote {path}")
-    print_table(rows)
-    plot(rows, os.path.join(args.out, "bench_accuracy.png"))
+    for tension, area in scenes:
+        ss, _, ref = reach(tension, area, *REF)
+        h_ref = polished(ss, ref).tip_curvature
+        for d in degrees:
+            for n in intervals:
+                ss, warm, sol = reach(tension, area, n, d)
+                if sol is None or not sol.converged:
+                    rows.append(dict(tension=tension, area=area, degree=d, intervals=n, error=None, seconds=None))
+                    continue
+                err = abs(polished(ss, sol).tip_curvature / h_ref - 1)
+                secs = step_seconds(ss, tension, area, n, d, warm)
+                rows.append(dict(tension=tension, area=area, degree=d, intervals=n, error=err, seconds=secs))
+                print(f"lambda0 {tension:g} area {area:g} {n:4d} x {d}: error {err:.2e}, "
+                      f"step {secs * 1e3:.2f} ms", flush=True)
+    with open(os.path.join(args.out, "convergence.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    md = table(rows, scenes, degrees, intervals)
+    with open(os.path.join(args.out, "convergence.md"), "w") as f:
+        f.write(md)
+    print(md)
+    print("CONVERGENCE = {")
+    for d in degrees:
+        worst = []
+        for n in intervals:
+            errs = [r["error"] for r in rows if r["degree"] == d and r["intervals"] == n]
+            if errs and all(e is not None for e in errs):
+                worst.append((n, float(f"{max(errs):.2g}")))
+        print(f"    {d}: {tuple(worst)},")
+    print("}")
 
 
-def print_table(rows):
-    print("\n| lambda0 (pN/nm) | coat area (nm^2) | method | mesh / tol | s per step | iters / nodes | rel. error H(0) |")
-    print("|---|---|---|---|---|---|---|")
-    for r in rows:
-        if r["method"] == "bvp":
-            what, it = f"tol {r['tol']:.0e}", f"{r['nodes']} nodes (st {r['status']})"
-        else:
-            what, it = f"{r['intervals']} x {r['degree']}", f"{r['iterations']} it"
-        err = "ref" if r["method"] == "nlp_ref" else f"{r['rel_error']:.1e}"
-        print(f"| {r['tension']:g} | {r['area']:g} | {r['method']} | {what} | {r['seconds']:.3f} | {it} | {err} |")
-
-
-def plot(rows, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    scenes = sorted({(r["tension"], r["area"]) for r in rows})
-    fig, axes = plt.subplots(1, len(scenes), figsize=(4.2 * len(scenes), 4.0), squeeze=False)
-    floor = 1e-16
-    for ax, (lam, area) in zip(axes[0], scenes):
-        sub = [r for r in rows if r["tension"] == lam and r["area"] == area]
-        for d, m in zip(DEGREES, "osD"):
-            pts = [(r["seconds"], max(r["rel_error"], floor)) for r in
-                   sorted(sub, key=lambda r: r["intervals"] or 0)
-                   if r["method"] == "nlp" and r["degree"] == d]      # joined in mesh order
-            if pts:
-                ax.loglog(*zip(*pts), m + "-", label=f"NLP degree {d}")
-        pts = [(r["seconds"], max(r["rel_error"], floor)) for r in sub if r["method"] == "bvp"]
-        if pts:
-            ax.loglog(*zip(*pts), "k^--", label="solve_bvp (tol 1e-4..1e-8)")
-        ax.set_title(f"lambda0 = {lam:g} pN/nm, coat {area:g} nm$^2$", fontsize=9)
-        ax.set_xlabel("seconds per continuation step")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0][0].set_ylabel("relative error in H(0)")
-    axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    print(f"wrote {path}")
+def table(rows, scenes, degrees, intervals) -> str:
+    out = ["| degree | intervals | " + " | ".join(f"{t:g} pN/nm, {a:g} nm^2" for t, a in scenes)
+           + " | worst | ms per step |", "|" + "---|" * (len(scenes) + 4)]
+    for d in degrees:
+        for n in intervals:
+            sel = [next((r for r in rows if (r["tension"], r["area"], r["degree"], r["intervals"]) == (t, a, d, n)), None)
+                   for t, a in scenes]
+            errs = [r["error"] if r else None for r in sel]
+            cells = [f"{e:.1e}" if e is not None else "-" for e in errs]
+            worst = max((e for e in errs if e is not None), default=None)
+            secs = [r["seconds"] for r in sel if r and r["seconds"] is not None]
+            out.append(f"| {d} | {n} | " + " | ".join(cells) + f" | {worst:.1e} | "
+                       + (f"{1e3 * np.median(secs):.2f}" if secs else "-") + " |"
+                       if worst is not None else f"| {d} | {n} | " + " | ".join(cells) + " | - | - |")
+    return "\n".join(out) + "\n"
 
 
 if __name__ == "__main__":

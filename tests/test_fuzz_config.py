@@ -428,6 +428,10 @@ def valid_configs(draw):
             flat[key] = value_for(key, spec, draw)
     if flat.get("scan.method") == "trace":
         flat["scan.method"] = "continuation"   # tracing is tested in test_trace
+    if flat.get("solver.accuracy") is not None:   # it chooses the mesh (up to 32 intervals here)
+        flat["solver.accuracy"] = max(flat["solver.accuracy"], 1e-6)
+        flat.pop("mesh.intervals", None)
+        flat.pop("mesh.degree", None)
     R = flat.get("membrane.patch_radius", PATCH.default)
     patch = math.pi * R ** 2
     coat = flat["coat.area"] = draw(floats(0.0, 0.9)) * patch
@@ -512,7 +516,8 @@ def test_a_few_valid_configs_run_to_a_status(raw):
     import tempfile
     from pathlib import Path
     flat = cfgmod.flatten(cfgmod.resolve(raw))
-    flat.update({"mesh.intervals": min(flat["mesh.intervals"], 16), "solver.max_iter": min(flat["solver.max_iter"], 8),
+    flat.update({"mesh.intervals": min(flat["mesh.intervals"], 16), "solver.accuracy": None,
+                 "solver.max_iter": min(flat["solver.max_iter"], 8),
                  "scan.steps": min(flat["scan.steps"], 2), "solver.max_halvings": min(flat["solver.max_halvings"], 1)})
     if flat["scan.steps"] > 1 and flat["scan.start"] == flat["scan.stop"]:
         flat["scan.steps"] = 1

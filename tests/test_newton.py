@@ -235,6 +235,7 @@ def test_error_estimate_tracks_the_true_error():
 
 def test_estimates_are_computed_more_often_while_they_change():
     from casmem.solvers.driver import estimate_due
+    assert estimate_due(0, [], 10) and estimate_due(1, [(0, 1e-9)], 10)
     steady = [(0, 1e-9), (1, 1.1e-9), (3, 1.2e-9)]
     assert [estimate_due(k, steady, 10) for k in (4, 6, 7)] == [False, False, True]
     assert estimate_due(11, steady + [(7, 1.3e-9)], 10) is False and estimate_due(15, steady + [(7, 1.3e-9)], 10)

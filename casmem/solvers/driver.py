@@ -238,15 +238,14 @@ class Driver:
 
 
 def estimate_due(k: int, done: list, every: int, flag: str = "") -> bool:
-    """Whether step k computes its error estimate: the first, jump and stop rows, and then at
-    a gap that doubles (1, 2, 4, ... up to `every`) while the last two estimates agree within a
+    """Whether step k computes its error estimate: the first two, jump and stop rows, and then
+    at a gap that doubles (1, 2, 4, ... up to `every`) while the last two estimates agree within a
     factor 2, and falls back to 1 when they do not (a closing neck: the error grows fast).
     `done`: the (step, estimate) pairs computed so far."""
-    if not done or any(w in flag.split() for w in ("jump", "stop")):
-        return True
-    (k2, e2) = done[-1]
-    gap = k2 - done[-2][0] if len(done) > 1 else 1
-    e1 = done[-2][1] if len(done) > 1 else e2
+    if len(done) < 2 or any(w in flag.split() for w in ("jump", "stop")):
+        return True     # (the first two: a first solve's estimate includes IPOPT's tolerance)
+    (k2, e2), (k1, e1) = done[-1], done[-2]
+    gap = k2 - k1
     steady = np.isfinite(e1) and np.isfinite(e2) and min(e1, e2) > 0 and max(e1, e2) <= 2 * min(e1, e2)
     return k - k2 >= (min(2 * gap, every) if steady else 1)
 

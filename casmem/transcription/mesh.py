@@ -193,3 +193,52 @@ def drift(s_nodes: np.ndarray, nodes: np.ndarray, alpha0: float, gamma: float, s
         parts = [slice(0, i), slice(i, N)]
     m = ds * (f(s_nodes[:-1]) + 4.0 * f(mid) + f(s_nodes[1:])) / 6.0
     return max(float(np.max(np.abs(m[sl] / m[sl].mean() - 1.0))) for sl in parts)
+
+
+# --- the mesh for a target accuracy (solver.accuracy) -------------------------------------------
+# Worst relative error of H(0) over the scenes of scripts/bench_accuracy.py (coat growth at
+# 0.002, 0.02, 0.2 pN/nm, open buds of 10,000-20,000 nm^2), per (intervals, degree), against a
+# 960 x 6 reference, every solution Newton-polished: the output of that script. Degrees 2 and 3
+# converge at second order in H(0) and are never the cheapest.
+CONVERGENCE = {
+    4: ((15, 1.1e-3), (20, 5.1e-5), (30, 5.9e-5), (40, 8.2e-6), (60, 1.3e-6), (80, 4.0e-7),
+        (120, 7.2e-8), (160, 2.0e-8), (240, 4.0e-9), (320, 1.2e-9)),
+    5: ((15, 3.4e-4), (20, 7.2e-6), (30, 5.3e-6), (40, 4.9e-7), (60, 1.5e-7), (80, 6.6e-8),
+        (120, 1.4e-8), (160, 4.0e-9), (240, 8.5e-10), (320, 3.3e-10)),
+    6: ((15, 2.0e-4), (20, 5.0e-6), (30, 1.5e-6), (40, 1.4e-7), (60, 3.0e-9), (80, 1.0e-10)),
+}
+ACCURACY_FLOOR = 1e-10     # below this the 960 x 6 reference itself (~5e-11) cannot tell
+
+
+def _envelope(points):
+    """The table made non-increasing from the fine end (a lucky coarse mesh is not trusted)."""
+    n = np.array([p[0] for p in points], float)
+    e = np.array([p[1] for p in points], float)
+    return n, np.maximum.accumulate(e[::-1])[::-1]
+
+
+def predicted_error(intervals: float, degree: int) -> float:
+    """The worst measured H(0) error at (intervals, degree), interpolated in log-log; beyond the
+    finest measured mesh extrapolated at the last measured order (inf below the coarsest)."""
+    n, e = _envelope(CONVERGENCE[degree])
+    if intervals < n[0]:
+        return np.inf
+    if intervals <= n[-1]:
+        return float(np.exp(np.interp(np.log(intervals), np.log(n), np.log(e))))
+    order = max(np.log(e[-2] / e[-1]) / np.log(n[-1] / n[-2]), 1.0)
+    return float(e[-1] * (n[-1] / intervals) ** order)
+
+
+def mesh_for_accuracy(accuracy: float) -> tuple[int, int]:
+    """(intervals, degree): the cheapest mesh whose predicted worst H(0) error (CONVERGENCE) is at
+    most `accuracy`. Cost per step ~ N (d + 6)^2 (the banded KKT has N (d + 6) rows and bandwidth
+    d + 6; measured: 120 x 4, 5, 6 cost 1 : 1.21 : 1.53). Intervals are multiples of 4."""
+    best = None
+    for d in CONVERGENCE:
+        N = 16
+        while predicted_error(N, d) > accuracy and N < 20000:
+            N += 4
+        cost = N * (d + 6) ** 2
+        if best is None or cost < best[0]:
+            best = (cost, N, d)
+    return best[1], best[2]
