@@ -134,7 +134,8 @@ def test_newton_scan_equals_ipopt_to_its_tolerance():
     assert all(s.solution.ipopt_status != "newton" for s in ref.steps)
     for a, b in zip(fast.steps, ref.steps):
         sa, sb = a.solution, b.solution
-        assert np.allclose(sa.alpha_nodes, sb.alpha_nodes, rtol=0, atol=1e-12)   # the same meshes
+        # the same meshes (placed on arc lengths that agree to the tolerance)
+        assert np.allclose(sa.alpha_nodes, sb.alpha_nodes, rtol=0, atol=1e-8)
         assert abs(sa.tip_curvature / sb.tip_curvature - 1) < 1e-8
         assert abs(sa.tip_height / sb.tip_height - 1) < 1e-8
         assert abs(sa.energies["total"] / sb.energies["total"] - 1) < 1e-9

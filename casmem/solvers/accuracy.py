@@ -11,7 +11,8 @@ Collocation converges at order p >= 4 in H(0) at degree >= 3 (tests/test_converg
 H_2N is 2^p times closer to the converged H(0) than H_N, and est is within a factor
 1 +- 2^-p of the true discretization error in the asymptotic range (scripts/bench_speed.py
 measures the ratio against converged shape equations). It costs about one step on twice the
-mesh, so it is computed on the first two, jump and stop rows and then at gaps that double up to
+mesh, so it is computed on the first two, jump and stop rows, on every step that placed a new
+mesh (Solution.remeshed), and then at gaps that double up to
 `solver.error_every` steps while the last two estimates agree within a factor 2 (every step
 when they do not: a closing neck); the rows in between carry the last estimate
 (`h0_error_from_step` in run.json's steps says which step it was computed at).
@@ -30,7 +31,7 @@ from ..transcription.solution import Solution
 
 METHOD = ("|H_N(0) / H_2N(0) - 1|: the step re-solved on its mesh with every interval halved "
           "(2N x degree, same NLP parameters), Newton from the spline transfer (IPOPT if it "
-          "cannot); computed on the first two, jump and stop rows, then at gaps doubling up to "
+          "cannot); computed on the first two, jump and stop rows and on new meshes, then at gaps doubling up to "
           "solver.error_every steps while consecutive estimates agree within a factor 2 (else "
           "every step); the rows between carry the last estimate (steps[].h0_error_from_step)")
 

@@ -171,14 +171,15 @@ class Driver:
 
     def estimate_error(self, step: Step, k: int) -> None:
         """step.meta's h0_error_estimate (casmem.solvers.accuracy), computed when due
-        (`estimate_due`), else carried from the last one; a function of the recorded steps
-        only, so a resumed run writes the same."""
+        (`estimate_due`) or on a new mesh (Solution.remeshed: the error changes with the nodes),
+        else carried from the last one; a function of the recorded steps and this step's
+        solution only, so a resumed run writes the same."""
         every = self.scene.get("solver.error_every")
         if not every or not step.solution.converged:
             return
         done = [(j, s.meta["h0_error_estimate"]) for j, s in enumerate(self.steps[:k])
                 if s.meta.get("h0_error_from_step") == j]
-        if estimate_due(k, done, every, step.flag):
+        if estimate_due(k, done, every, step.flag) or step.solution.remeshed:
             from .accuracy import h0_error_estimate
             step.meta["h0_error_estimate"] = h0_error_estimate(step.solution, self.scene.ipopt_options())
             step.meta["h0_error_from_step"] = k

@@ -253,10 +253,14 @@ class SceneSolver:
                     nodes, how = self.adapted(scene, warm)
                     p, _ = self.parameters(scene, load_target, warm, nodes=nodes)
                 sol = self._ipopt_warm(p, warm, nodes, how)
+            if how != "keep":
+                sol = replace(sol, remeshed=True)
         else:
             p, nodes = self.parameters(scene, load_target)
             sol = self.first_solve(scene, p, nodes)
             self.stats["ipopt"] += 1
+        if sol.converged and sol.solver == "ipopt" and self.fast(sol):
+            sol = self.polish(sol)
         if paper_edge(scene) and sol.converged:
             sol = self.edge_fixed_point(scene, sol, p)
         return sol
@@ -274,6 +278,31 @@ class SceneSolver:
             return None
         self.stats["newton"] += 1
         return replace(sol, seconds=time.perf_counter() - t0)
+
+    def polish(self, sol: Solution) -> Solution:
+        """An IPOPT solution Newton-converged on its own mesh (|R| <= newton.TOL, one or two
+        iterations): IPOPT's tol 1e-10 leaves ~1e-9 in H(0), and the inactive bounds' barrier
+        multipliers ~1e-11 in the tension field. The path stays IPOPT's (ipopt_status), the
+        message says it was polished; unchanged if Newton's guards refuse it."""
+        t0 = time.perf_counter()
+        nk = self.newton
+        st = nk.state(sol)
+        if st is None or st.det != nk.minimizer_sign:
+            return sol
+        res = nk.correct(st.u, sol.p, fac=st.fac)
+        z, lam = nk.unpack(res.u)
+        if not res.converged or not nk.cp.bounds_ok(z):
+            return sol
+        w, lam_g, lam_x = nk.cp.to_original(z, lam, sol.p)
+        out = self.problem.read(w, lam_g, lam_x, sol.p, sol.status, sol.message + " (Newton-polished)",
+                                sol.ipopt_status, sol.iterations, sol.seconds + time.perf_counter() - t0,
+                                res.residual)
+        new = nk.state(out)
+        if new is None or new.det != nk.minimizer_sign:
+            nk.forget(out)
+            return sol
+        self.stats["polished"] += 1
+        return out
 
     def _ipopt_warm(self, p, warm: Solution, nodes, how: str) -> Solution:
         self.stats["ipopt"] += 1

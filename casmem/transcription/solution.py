@@ -50,6 +50,9 @@ class Solution:
     lam_x: np.ndarray = field(repr=False)
     p: np.ndarray = field(repr=False)            # the NLP parameters it was solved with
     structure: object = field(repr=False)        # the Structure of its NLP
+    # the solve placed new nodes (not the warm start's, moved with the coat edge): set by the
+    # scene solver for its callers (the error estimate is re-computed on a new mesh); not recorded
+    remeshed: bool = field(default=False, repr=False, compare=False)
 
     @property
     def success(self) -> bool:
