@@ -245,22 +245,33 @@ class SceneSolver:
         if warm is not None and warm.converged:
             nodes, how = self.nodes_for(scene, warm)
             p, _ = self.parameters(scene, load_target, warm, nodes=nodes)
-            tried = self.fast(warm)
-            sol = self._fast(warm, p, how) if tried else None
-            if sol is None:
-                if tried and how == "keep":
-                    # the fast path could not take the step: IPOPT's path re-places the nodes
-                    nodes, how = self.adapted(scene, warm)
-                    p, _ = self.parameters(scene, load_target, warm, nodes=nodes)
+            sol = self._fast(warm, p, how) if self.fast(warm) else None
+            if sol is None and self.fast(warm) and how == "keep":
+                # the fast path could not take the step: IPOPT's path re-places the nodes, and
+                # if that fails too, IPOPT tries the kept ones (past a fold, where continuation
+                # bisects, IPOPT from the transferred start needed 105 iterations, from the
+                # warm solution on its own nodes 46)
+                kept = (p, nodes)
+                nodes, how = self.adapted(scene, warm)
+                p, _ = self.parameters(scene, load_target, warm, nodes=nodes)
                 sol = self._ipopt_warm(p, warm, nodes, how)
+                if not sol.converged:
+                    retry = self._ipopt_warm(kept[0], warm, kept[1], "keep")
+                    if retry.converged:
+                        (p, nodes), how = kept, "keep"
+                        sol = replace(retry, seconds=sol.seconds + retry.seconds)
+            elif sol is None:
+                sol = self._ipopt_warm(p, warm, nodes, how)
+            if sol.converged and sol.solver == "ipopt" and self.fast(sol):
+                sol = self.polish(sol)
             if how != "keep":
                 sol = replace(sol, remeshed=True)
         else:
             p, nodes = self.parameters(scene, load_target)
             sol = self.first_solve(scene, p, nodes)
             self.stats["ipopt"] += 1
-        if sol.converged and sol.solver == "ipopt" and self.fast(sol):
-            sol = self.polish(sol)
+            if sol.converged and self.fast(sol):
+                sol = self.polish(sol)
         if paper_edge(scene) and sol.converged:
             sol = self.edge_fixed_point(scene, sol, p)
         return sol
