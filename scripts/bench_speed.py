@@ -292,15 +292,9 @@ def reference(cache: Path):
         st = nk.state(sol)
         res = nk.correct(st.u, sol.p, tol=1e-12, fac=st.fac)
         z, _ = nk.unpack(res.u)
-        h0.append(tip_curvature(nk.cp, z))
+        h0.append(nk.cp.tip_curvature(z))
     cache.write_text(json.dumps({"h0": h0, "mesh": REF_MESH}))
     return np.array(h0)
-
-
-def tip_curvature(cp, z):
-    """H(0) R0 = psi'(0) of a condensed point z."""
-    psi0 = np.concatenate([[0.0], z[cp.ipsi[0]]])
-    return float(psi0 @ cp._Dfull[0]) / z[cp.ids[0]]
 
 
 def reference_check(h_ref, points=(15, 45, 75)):

@@ -54,8 +54,8 @@ def refined_nodes(sol: Solution) -> np.ndarray:
     return out
 
 
-def refined_solve(sol: Solution, ipopt_options: Optional[dict] = None) -> Optional[Solution]:
-    """sol's step on the refined mesh (refined_nodes), or None if neither path converges."""
+def refined_tip_curvature(sol: Solution, ipopt_options: Optional[dict] = None) -> Optional[float]:
+    """H(0) R0 of sol's step on the refined mesh (refined_nodes), or None if neither path converges."""
     from .newton import newton_for
     st = sol.structure
     st2 = replace(st, intervals=2 * st.intervals)
@@ -68,21 +68,19 @@ def refined_solve(sol: Solution, ipopt_options: Optional[dict] = None) -> Option
     nk = newton_for(st2)
     res = nk.correct(nk.pack(*nk.cp.from_original(*start, p2)), p2, first_growth=10.0, max_iter=10)
     if res.converged:
-        z, lam = nk.unpack(res.u)
+        z, _ = nk.unpack(res.u)
         if nk.cp.bounds_ok(z):
-            w, lam_g, lam_x = nk.cp.to_original(z, lam, p2)
-            return prob2.read(w, lam_g, lam_x, p2, "ok", "converged (Newton-KKT)", "newton",
-                              res.iterations, 0.0, res.residual)
+            return nk.cp.tip_curvature(z)
     from .scene_solver import ipopt_for
     fine = ipopt_for(st2, dict(ipopt_options or {})).solve(p2, *start)
-    return fine if fine.converged else None
+    return fine.tip_curvature if fine.converged else None
 
 
 def h0_error_estimate(sol: Solution, ipopt_options: Optional[dict] = None) -> float:
     """est = |H_N(0) / H_2N(0) - 1| (module docstring); nan if the refined solve fails."""
     if not sol.converged:
         return float("nan")
-    fine = refined_solve(sol, ipopt_options)
-    if fine is None or fine.tip_curvature == 0.0:
+    h2 = refined_tip_curvature(sol, ipopt_options)
+    if h2 is None or h2 == 0.0:
         return float("nan")
-    return abs(sol.tip_curvature / fine.tip_curvature - 1.0)
+    return abs(sol.tip_curvature / h2 - 1.0)

@@ -199,6 +199,11 @@ class CondensedProblem:
         s = np.concatenate([[0.0], np.cumsum(z[self.ids])])
         return s[:-1, None] + np.diff(s)[:, None] * self.tau[None, 1:]
 
+    def tip_curvature(self, z: np.ndarray) -> float:
+        """H(0) R0 = psi'(0) at z (Problem's tip_curvature diagnostic)."""
+        psi = np.concatenate([[0.0], z[self.ipsi[0]]])
+        return float(psi @ self._Dfull[0]) / z[self.ids[0]]
+
     def bounds_ok(self, z: np.ndarray) -> bool:
         """Problem's inequalities inactive: every ds > 0, and x > 0 at every Radau point beyond
         the axis guard (nlp.AXIS_GUARD, in this point's own arc length)."""

@@ -31,21 +31,25 @@ def s_of_alpha(sol: Solution):
     return f
 
 
-def evaluate(sol: Solution, vals: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """A field of `sol` (its values at the pole and the collocation points, like sol.x) at arc
-    lengths S in [0, s_edge], on its own collocation polynomials (degree d per interval)."""
+def evaluate(sol: Solution, vals, S: np.ndarray):
+    """Fields of `sol` (each its values at the pole and the collocation points, like sol.x) at
+    arc lengths S in [0, s_edge], on its own collocation polynomials (degree d per interval);
+    `vals` one array or a tuple of them (then a tuple back)."""
     d = sol.degree
     tau = radau(d)[0]
     s_nodes = np.concatenate([[0.0], sol.s[d::d]])
     n = s_nodes.size - 1
     k = np.clip(np.searchsorted(s_nodes, S, side="right") - 1, 0, n - 1)
     t = (S - s_nodes[k]) / (s_nodes[k + 1] - s_nodes[k])
-    out = np.zeros(np.shape(S))
+    many = isinstance(vals, tuple)
+    fields = vals if many else (vals,)
+    out = [np.zeros(np.shape(S)) for _ in fields]
     for j in range(d + 1):          # Lagrange basis j on tau
         others = np.delete(tau, j)
         basis = np.prod([(t - o) / (tau[j] - o) for o in others], axis=0)
-        out += basis * vals[k * d + j]
-    return out
+        for o, v in zip(out, fields):
+            o += basis * v[k * d + j]
+    return tuple(out) if many else out[0]
 
 
 def transfer(prob: Problem, sol: Solution, nodes: np.ndarray):
@@ -63,15 +67,14 @@ def transfer(prob: Problem, sol: Solution, nodes: np.ndarray):
     s_e = sol.s[-1]
     inside = S <= s_e
 
-    def resample(vals, beyond):
-        return np.where(inside, evaluate(sol, vals, np.minimum(S, s_e)), beyond)
+    X, Y, PSI = evaluate(sol, (sol.x, sol.y, sol.psi), np.minimum(S, s_e))
     w0 = np.empty(prob.n_variables)
     w0[0] = sol.w[0]
     vs = prob.var_slices
     w0[vs["ds"]] = np.diff(s_new)
-    w0[vs["x"]] = resample(sol.x, sol.x[-1] + (S - s_e)).ravel(order="F")
-    w0[vs["y"]] = resample(sol.y, 0.0).ravel(order="F")
-    w0[vs["psi"]] = resample(sol.psi, 0.0).ravel(order="F")
+    w0[vs["x"]] = np.where(inside, X, sol.x[-1] + (S - s_e)).ravel(order="F")
+    w0[vs["y"]] = np.where(inside, Y, 0.0).ravel(order="F")
+    w0[vs["psi"]] = np.where(inside, PSI, 0.0).ravel(order="F")
     lam = np.zeros(prob.n_constraints)
     N_old, d_old = sol.alpha_nodes.size - 1, sol.degree
     wq_old = radau(d_old)[4]
