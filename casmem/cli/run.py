@@ -38,7 +38,7 @@ def main(args) -> int:
         print(f"casmem: no solution converged, so no plots were written; see the messages below", file=sys.stderr)
     solve = sum(e.seconds for e in res.equilibria)
     print(f"{name}: {res.converged}/{len(res.equilibria)} solutions converged in {res.wall_seconds:.2f} s "
-          f"(IPOPT {solve:.2f} s) -> {out}")
+          f"(solves {solve:.2f} s) -> {out}")
     for f in res.folds:
         if f.kind == "traced":
             print(f"  fold ({f.turn} of {f.parameter}): {f.value:.8g}, H(0) "

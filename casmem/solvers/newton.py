@@ -9,8 +9,10 @@ of the equality-constrained problem
 
 u = (z, lam) interleaved stage by stage (stage k's free variables, then its constraints), which
 makes K = dR/du = [[H, J^T], [J, 0]] banded (kl = ku = 10 at degree 4, any N). With a load, its
-constraint is one dense row and column bordered onto the band. One iteration is one compiled
-evaluation of the stage blocks (casmem.solvers.compiled) and one LAPACK banded LU (dgbtrf).
+constraint is one dense row and column bordered onto the band. A Newton iteration is one
+compiled evaluation of the stage blocks (casmem.solvers.compiled) and one LAPACK banded LU
+(dgbtrf); a chord iteration reuses a factorization (`Newton.correct`): a warm step typically
+costs one residual evaluation per iteration and one factorization (at the solution).
 
 Predictor: the tangent of the solution path, du = -K^{-1} dR/dp dp, with K factorized at the
 warm solution (one forward derivative through the stage parameters, one back-substitution).
@@ -18,7 +20,9 @@ Every parameter change is covered: the scanned value, the moved mesh nodes, a lo
 the paper edge's lam_edge.
 
 Guards (any one hands the step to IPOPT):
-  - no convergence to |R|_inf <= tol in max_iter iterations, or the residual not halving;
+  - no convergence to |R|_inf <= tol in max_iter iterations, or a residual that stops falling
+    (a watchdog: it may rise for an iteration, but not 10x above its best, and must halve its
+    best within WATCHDOG Newton steps);
   - sign(det K) at the converged point is not (-1)^m, its sign at a strict minimizer (K has
     n positive and m negative eigenvalues there, m = constraints): the reduced Hessian has an
     odd number of negative eigenvalues (a fold was passed, or Newton found a saddle);
