@@ -481,6 +481,9 @@ def valid_configs(draw):
         flat.update({"scan.parameter": par, "scan.start": a, "scan.stop": b})
         if par == "coat.area" and load == "coat_pull":
             assume(min(a, b) > 0)
+    if flat.get("solver.accuracy") is not None:      # it chooses the mesh: both set is refused
+        flat.pop("mesh.intervals", None)
+        flat.pop("mesh.degree", None)
     event(f"load {load}, scan {par}")
     return nested(flat)
 
@@ -516,6 +519,7 @@ def test_a_few_valid_configs_run_to_a_status(raw):
                  "scan.steps": min(flat["scan.steps"], 2), "solver.max_halvings": min(flat["solver.max_halvings"], 1)})
     if flat["scan.steps"] > 1 and flat["scan.start"] == flat["scan.stop"]:
         flat["scan.steps"] = 1
+    flat["solver.accuracy"] = None          # it would choose the mesh this test makes tiny
     cfg = cfgmod.resolve(nested(flat))
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "c.yaml"

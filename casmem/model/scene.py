@@ -65,11 +65,12 @@ class Scene:
         return out
 
     def with_value(self, key: str, value: float) -> "Scene":
-        """A copy with one dotted key set; the sections it does not touch are shared (configs
-        are never changed in place), so this costs a few dict copies, not a deep copy."""
+        """A scene with one value changed. Only the mappings on the key's path are copied (the
+        rest is shared: a Scene's cfg is never modified in place); a deep copy cost ~0.3 ms,
+        which a 1 ms continuation step notices."""
+        parts = key.split(".")
         cfg = dict(self.cfg)
         node = cfg
-        parts = key.split(".")
         for p in parts[:-1]:
             node[p] = dict(node[p])
             node = node[p]
@@ -92,7 +93,8 @@ class Scene:
 
     def mesh_spec(self) -> MeshSpec:
         return MeshSpec(intervals=self.get("mesh.intervals"), degree=self.get("mesh.degree"),
-                        edge_cluster=self.get("mesh.edge_cluster"), adapt=self.get("mesh.adapt"))
+                        edge_cluster=self.get("mesh.edge_cluster"), adapt=self.get("mesh.adapt"),
+                        remesh_drift=self.get("mesh.remesh_drift"))
 
     def structure(self) -> Structure:
         """Only the terms this scene (or its scan) needs."""

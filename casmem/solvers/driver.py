@@ -12,6 +12,8 @@ import threading
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
+import numpy as np
+
 from ..io.rows import profile_arrays, solution_row
 from ..model.scene import Scene
 from ..result import Fold
@@ -136,6 +138,9 @@ class Driver:
     def run(self):
         """Walk the scan; with a resumed writer, continue from its last finished step."""
         records = getattr(self.writer, "records", None) or []
+        if self.writer is not None and self.scene.get("solver.error_every"):
+            from .accuracy import METHOD
+            self.writer.meta["h0_error_estimate"] = METHOD
         state = self.restore(records) if records else None
         with self._interrupts:
             try:
@@ -164,8 +169,27 @@ class Driver:
         """Kept aside until the next step is recorded: an interrupted step leaves no trace."""
         self._pending_folds.append(fold)
 
+    def estimate_error(self, step: Step, k: int) -> None:
+        """step.meta's h0_error_estimate (casmem.solvers.accuracy), computed when due
+        (`estimate_due`) or on a new mesh (Solution.remeshed: the error changes with the nodes),
+        else carried from the last one; a function of the recorded steps and this step's
+        solution only, so a resumed run writes the same."""
+        every = self.scene.get("solver.error_every")
+        if not every or not step.solution.converged:
+            return
+        done = [(j, s.meta["h0_error_estimate"]) for j, s in enumerate(self.steps[:k])
+                if s.meta.get("h0_error_from_step") == j]
+        if estimate_due(k, done, every, step.flag) or step.solution.remeshed:
+            from .accuracy import h0_error_estimate
+            step.meta["h0_error_estimate"] = h0_error_estimate(step.solution, self.scene.ipopt_options())
+            step.meta["h0_error_from_step"] = k
+        else:
+            j, e = done[-1]
+            step.meta["h0_error_estimate"], step.meta["h0_error_from_step"] = e, j
+
     def emit(self, step: Step, state: dict) -> None:
         """Record one step (and the folds found on the way to it) with the loop state after it."""
+        self.estimate_error(step, len(self.steps))
         folds, self._pending_folds = self._pending_folds, []
         self.folds.extend(folds)
         self.steps.append(step)
@@ -180,6 +204,7 @@ class Driver:
 
     def amend_last(self, step: Step, state: dict) -> None:
         """Replace the last recorded step (the tracer's switch of control re-solves it)."""
+        self.estimate_error(step, len(self.steps) - 1)
         self.steps[-1] = step
         if self.writer is not None:
             k = len(self.steps) - 1
@@ -191,6 +216,8 @@ class Driver:
         row = solution_row(step.scene, sol, k, step.value, step.flag)
         if step.branch is not None:
             row["branch"] = step.branch
+        if "h0_error_estimate" in step.meta:
+            row["h0_error_estimate"] = step.meta["h0_error_estimate"]
         prof = profile_arrays(step.scene, sol) if sol.converged else None
         meta = {"step": k, "scan_value": step.value, "status": sol.status, "ipopt_status": sol.ipopt_status,
                 "message": sol.message, "iterations": sol.iterations, "seconds": sol.seconds,
@@ -209,6 +236,19 @@ class Driver:
                             m.get("flag", ""), branch=rec["row"].get("branch") or None, meta=extra))
         self.folds = [Fold.from_dict(f) for f in self.writer.folds]
         return out
+
+
+def estimate_due(k: int, done: list, every: int, flag: str = "") -> bool:
+    """Whether step k computes its error estimate: the first two, jump and stop rows, and then
+    at a gap that doubles (1, 2, 4, ... up to `every`) while the last two estimates agree within a
+    factor 2, and falls back to 1 when they do not (a closing neck: the error grows fast).
+    `done`: the (step, estimate) pairs computed so far."""
+    if len(done) < 2 or any(w in flag.split() for w in ("jump", "stop")):
+        return True     # (the first two: a first solve's estimate includes IPOPT's tolerance)
+    (k2, e2), (k1, e1) = done[-1], done[-2]
+    gap = k2 - k1
+    steady = np.isfinite(e1) and np.isfinite(e2) and min(e1, e2) > 0 and max(e1, e2) <= 2 * min(e1, e2)
+    return k - k2 >= (min(2 * gap, every) if steady else 1)
 
 
 _BASE_META = {"step", "scan_value", "status", "ipopt_status", "message", "iterations", "seconds",

@@ -22,6 +22,7 @@ class MeshSpec:
     edge_width: float = 3.0       # cluster half width in units of the tanh width
     far_field: float = 4.0        # monitor decays like 1/(1 + d/far_field) beyond the bud (R0 units)
     adapt: bool = True            # re-place nodes in the arc length of the previous solution
+    remesh_drift: float = 0.0     # keep the previous nodes while their `drift` stays below this (0: every step)
 
 
 GAMMA_REF = 20.0   # the paper's coat edge sharpness
@@ -134,3 +135,110 @@ def adapted_nodes(s_of_alpha, alpha_max: float, alpha0: float, gamma: float, spe
     if np.any(np.diff(alpha) <= 0):
         raise ValueError("adapted mesh is not monotone")
     return alpha
+
+
+# --- keeping a mesh from step to step ---------------------------------------------------------
+EDGE_BAND = 30.0     # tanh widths (1/gamma in alpha) around the coat edge that move with it
+
+
+def edge_index(nodes: np.ndarray, alpha0: float):
+    """The index of the node on the coat edge alpha0 (None: no node there)."""
+    i = int(np.argmin(np.abs(nodes - alpha0)))
+    return i if abs(nodes[i] - alpha0) <= 1e-12 * max(1.0, alpha0) else None
+
+
+def moved_nodes(nodes: np.ndarray, a_old: float, a_new: float, gamma: float) -> np.ndarray:
+    """The nodes of a kept mesh with the coat edge moved from a_old to a_new: the edge cluster
+    (EDGE_BAND tanh widths on each side) translates with it, the rest stretches linearly toward
+    the pole and the patch edge. (Moving the edge node alone makes its neighbours cross: the
+    cluster spacing is ~0.005 in alpha, a coat step ~0.04.)"""
+    if a_new == a_old:
+        return nodes
+    am = nodes[-1]
+    W = EDGE_BAND / gamma
+    wi, wo = min(W, 0.5 * a_old), min(W, 0.5 * (am - a_old))
+    phi = np.interp(nodes, [0.0, a_old - wi, a_old + wo, am], [0.0, 1.0, 1.0, 0.0])
+    out = nodes + (a_new - a_old) * phi
+    i = edge_index(nodes, a_old)
+    if i is not None:
+        out[i] = a_new
+    out[0], out[-1] = 0.0, am
+    if np.any(np.diff(out) <= 0):
+        raise ValueError("the moved mesh is not monotone")
+    return out
+
+
+def drift(s_nodes: np.ndarray, nodes: np.ndarray, alpha0: float, gamma: float, spec: MeshSpec) -> float:
+    """How far a kept mesh is from equidistributing `adapted_nodes`' monitor on a solution:
+    q = max_i |m_i / mean - 1| over the intervals on each side of the coat edge, m_i the
+    monitor's integral over interval i in that solution's arc length (s_nodes at the nodes).
+    A freshly adapted mesh has q ~ 0.2 (the monitor is equidistributed on a fine grid, then
+    mapped back to material nodes); inf when no node sits on the coat edge."""
+    N = nodes.size - 1
+    i = edge_index(nodes, alpha0) if 0.0 < alpha0 < nodes[-1] else None
+    ds = np.diff(s_nodes)
+    mid = 0.5 * (s_nodes[1:] + s_nodes[:-1])
+    amp = _edge_amplitude(gamma, spec)
+    if i is None:
+        if 0.0 < alpha0 < nodes[-1]:
+            return np.inf
+        f = lambda s: _monitor(s, -1e9, 1.0, spec, amp)
+        parts = [slice(0, N)]
+    else:
+        if not 0 < i < N:
+            return np.inf
+        width = spec.edge_width * (ds[i - 1] / (nodes[i] - nodes[i - 1])) / gamma
+        s_c = s_nodes[i]
+        f = lambda s: _monitor(s, s_c, width, spec, amp)
+        parts = [slice(0, i), slice(i, N)]
+    m = ds * (f(s_nodes[:-1]) + 4.0 * f(mid) + f(s_nodes[1:])) / 6.0
+    return max(float(np.max(np.abs(m[sl] / m[sl].mean() - 1.0))) for sl in parts)
+
+
+# --- the mesh for a target accuracy (solver.accuracy) -------------------------------------------
+# Worst relative error of H(0) over the scenes of scripts/bench_accuracy.py (coat growth at
+# 0.002, 0.02, 0.2 pN/nm, open buds of 10,000-20,000 nm^2), per (intervals, degree), against a
+# 960 x 6 reference, every solution Newton-polished: the output of that script. Degrees 2 and 3
+# converge at second order in H(0) and are never the cheapest.
+CONVERGENCE = {
+    4: ((15, 1.1e-3), (20, 5.1e-5), (30, 5.9e-5), (40, 8.2e-6), (60, 1.3e-6), (80, 4.0e-7),
+        (120, 7.2e-8), (160, 2.0e-8), (240, 4.0e-9), (320, 1.2e-9)),
+    5: ((15, 3.4e-4), (20, 7.2e-6), (30, 5.3e-6), (40, 4.9e-7), (60, 1.5e-7), (80, 6.6e-8),
+        (120, 1.4e-8), (160, 4.0e-9), (240, 8.5e-10), (320, 3.3e-10)),
+    6: ((15, 2.0e-4), (20, 5.0e-6), (30, 1.5e-6), (40, 1.4e-7), (60, 3.0e-9), (80, 1.0e-10)),
+}
+ACCURACY_FLOOR = 1e-10     # below this the 960 x 6 reference itself (~5e-11) cannot tell
+
+
+def _envelope(points):
+    """The table made non-increasing from the fine end (a lucky coarse mesh is not trusted)."""
+    n = np.array([p[0] for p in points], float)
+    e = np.array([p[1] for p in points], float)
+    return n, np.maximum.accumulate(e[::-1])[::-1]
+
+
+def predicted_error(intervals: float, degree: int) -> float:
+    """The worst measured H(0) error at (intervals, degree), interpolated in log-log; beyond the
+    finest measured mesh extrapolated at the last measured order (inf below the coarsest)."""
+    n, e = _envelope(CONVERGENCE[degree])
+    if intervals < n[0]:
+        return np.inf
+    if intervals <= n[-1]:
+        return float(np.exp(np.interp(np.log(intervals), np.log(n), np.log(e))))
+    order = max(np.log(e[-2] / e[-1]) / np.log(n[-1] / n[-2]), 1.0)
+    return float(e[-1] * (n[-1] / intervals) ** order)
+
+
+def mesh_for_accuracy(accuracy: float) -> tuple[int, int]:
+    """(intervals, degree): the cheapest mesh whose predicted worst H(0) error (CONVERGENCE) is at
+    most `accuracy`. Cost per step ~ N (d + 6)^2 (the banded KKT has N (d + 6) rows and bandwidth
+    d + 6; measured: 120 x 4, 5, 6 cost 1 : 1.21 : 1.53). Intervals are multiples of 4."""
+    best = None
+    for d in CONVERGENCE:
+        N = 16
+        while predicted_error(N, d) > accuracy and N < 20000:
+            N += 4
+        cost = N * (d + 6) ** 2
+        if best is None or cost < best[0]:
+            best = (cost, N, d)
+    return best[1], best[2]

@@ -50,6 +50,9 @@ class Solution:
     lam_x: np.ndarray = field(repr=False)
     p: np.ndarray = field(repr=False)            # the NLP parameters it was solved with
     structure: object = field(repr=False)        # the Structure of its NLP
+    # the solve placed new nodes (not the warm start's, moved with the coat edge): set by the
+    # scene solver for its callers (the error estimate is re-computed on a new mesh); not recorded
+    remeshed: bool = field(default=False, repr=False, compare=False)
 
     @property
     def success(self) -> bool:
@@ -58,6 +61,12 @@ class Solution:
     @property
     def converged(self) -> bool:     # the name the drivers use
         return self.success
+
+    @property
+    def solver(self) -> str:
+        """The path that produced it: "newton" (the fast path, casmem.solvers.newton, whose
+        backend status is "newton") or "ipopt"."""
+        return "newton" if self.ipopt_status == "newton" else "ipopt"
 
     def neck_radius(self) -> Optional[float]:
         """Radius where the meridian, having turned back (psi > pi/2), turns out again.

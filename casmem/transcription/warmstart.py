@@ -31,35 +31,34 @@ def s_of_alpha(sol: Solution):
     return f
 
 
-def piecewise_polynomial(sol: Solution, s_query: np.ndarray):
-    """A function vals -> vals at `s_query` (arc lengths within the solution) that evaluates
-    the solution's own collocation polynomials: on interval i, the degree-d interpolant through
-    its start point and its d Radau points (vals laid out like Solution.x)."""
+def evaluate(sol: Solution, vals, S: np.ndarray):
+    """Fields of `sol` (each its values at the pole and the collocation points, like sol.x) at
+    arc lengths S in [0, s_edge], on its own collocation polynomials (degree d per interval);
+    `vals` one array or a tuple of them (then a tuple back)."""
     d = sol.degree
     tau = radau(d)[0]
-    n_int = sol.alpha_nodes.size - 1
-    s_nodes = sol.s[::d]                        # the pole, then every interval's end
-    i = np.clip(np.searchsorted(s_nodes, s_query, side="right") - 1, 0, n_int - 1)
-    t = (s_query - s_nodes[i]) / (s_nodes[i + 1] - s_nodes[i])
-    basis = np.empty((tau.size, t.size))
-    for k in range(tau.size):
-        others = np.delete(tau, k)
-        basis[k] = np.prod((t[None, :] - others[:, None]) / (tau[k] - others)[:, None], axis=0)
-    rows = i[:, None] * d + np.arange(d + 1)[None, :]      # point indices of each interval
-
-    def evaluate(vals):
-        return np.einsum("qk,kq->q", np.asarray(vals)[rows], basis)
-    return evaluate
+    s_nodes = np.concatenate([[0.0], sol.s[d::d]])
+    n = s_nodes.size - 1
+    k = np.clip(np.searchsorted(s_nodes, S, side="right") - 1, 0, n - 1)
+    t = (S - s_nodes[k]) / (s_nodes[k + 1] - s_nodes[k])
+    many = isinstance(vals, tuple)
+    fields = vals if many else (vals,)
+    out = [np.zeros(np.shape(S)) for _ in fields]
+    for j in range(d + 1):          # Lagrange basis j on tau
+        others = np.delete(tau, j)
+        basis = np.prod([(t - o) / (tau[j] - o) for o in others], axis=0)
+        for o, v in zip(out, fields):
+            o += basis * v[k * d + j]
+    return tuple(out) if many else out[0]
 
 
 def transfer(prob: Problem, sol: Solution, nodes: np.ndarray):
     """(w, lam_g, lam_x): a warm start on new material nodes, resampling the previous curve in
-    arc length. `sol` may come from another mesh size or degree (mesh refinement).
+    arc length on its own collocation polynomials. `sol` may come from another mesh size or
+    degree (mesh refinement).
 
-    The meridian is resampled on the old solution's own collocation polynomials (the discrete
-    solution itself, degree d in s on each interval). Collocation multipliers are w_j times the
-    costates, so lam_ij / w_j is interpolated in s; the area multipliers (the tension field) in
-    alpha.
+    Collocation multipliers are w_j times the costates, so lam_ij / w_j is interpolated in s;
+    the area multipliers (the tension field) in alpha.
     """
     N, d = prob.structure.intervals, prob.structure.degree
     wq = radau(d)[4]
@@ -68,17 +67,14 @@ def transfer(prob: Problem, sol: Solution, nodes: np.ndarray):
     s_e = sol.s[-1]
     inside = S <= s_e
 
-    evaluate = piecewise_polynomial(sol, np.minimum(S, s_e).ravel())
-
-    def resample(vals, beyond):
-        return np.where(inside, evaluate(vals).reshape(S.shape), beyond)
+    X, Y, PSI = evaluate(sol, (sol.x, sol.y, sol.psi), np.minimum(S, s_e))
     w0 = np.empty(prob.n_variables)
     w0[0] = sol.w[0]
     vs = prob.var_slices
     w0[vs["ds"]] = np.diff(s_new)
-    w0[vs["x"]] = resample(sol.x, sol.x[-1] + (S - s_e)).ravel(order="F")
-    w0[vs["y"]] = resample(sol.y, 0.0).ravel(order="F")
-    w0[vs["psi"]] = resample(sol.psi, 0.0).ravel(order="F")
+    w0[vs["x"]] = np.where(inside, X, sol.x[-1] + (S - s_e)).ravel(order="F")
+    w0[vs["y"]] = np.where(inside, Y, 0.0).ravel(order="F")
+    w0[vs["psi"]] = np.where(inside, PSI, 0.0).ravel(order="F")
     lam = np.zeros(prob.n_constraints)
     N_old, d_old = sol.alpha_nodes.size - 1, sol.degree
     wq_old = radau(d_old)[4]
