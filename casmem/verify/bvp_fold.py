@@ -265,7 +265,7 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     if edge not in ("natural", "paper"):
         raise ValueError("edge must be 'natural' or 'paper'")
     t_start = time.perf_counter()
-    h0 = float(h0)
+    h0, kg = float(h0), bool(rigidity_gradient)
     a_guess = float(guess.get("alpha0", dim.alpha0))
     a_start = a_guess if alpha0_guess is None else float(alpha0_guess)
     if not 0.0 < a_start < dim.alpha_max:
@@ -273,36 +273,8 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     emap = EdgeMap(a_guess, dim.alpha_max)
     if emap.min_slope(a_start) < 0.2:
         raise ValueError(f"alpha0 = {a_start:g} too far from the guess's {a_guess:g} for one solve")
-    dim_g = replace(dim, alpha0=a_guess)
-    s_max = emap.S
-    ag = np.asarray(guess["alpha"], float)
-    keep = np.concatenate([[True], np.diff(ag) > 0])
-    ag = ag[keep]
-    xg, yg, pg, hg, lg = (np.asarray(guess[k_], float)[keep] for k_ in ("x", "y", "psi", "h", "lam"))
-    if "L" in guess:
-        Lg = np.asarray(guess["L"], float)[keep]
-    else:
-        Lg = xg * xg * np.gradient(dim_g.k(ag) * (hg - dim_g.c(ag)), ag, edge_order=2)
-    s_g = np.sqrt(2.0 * ag)
-    kg = bool(rigidity_gradient)
-    if not kg:
-        Lg = Lg / dim_g.k(ag)                    # the paper's l = L / k
-
-    # the initial mesh in sigma: the guess's nodes (an adapted mesh when the guess is a BVP
-    # solution, and sigma = s for the guess's own coat area), thinned to at most mesh_nodes
-    s_m = s_g
-    if len(s_m) > mesh_nodes:
-        s_m = s_m[np.unique(np.round(np.linspace(0, len(s_m) - 1, mesh_nodes)).astype(int))]
-    mesh = _merged_mesh(dim_g, s_m, s_eps, s_max)
-    # the initial iterate: the guess at sigma (i.e. the guess moved by the map to a_start)
-    Y0 = np.vstack([np.interp(mesh, s_g, v) for v in (xg, yg, pg, hg, Lg, lg)])
-    Y0[0] = np.maximum(Y0[0], 0.5 * mesh)       # keep x > 0 near the pole
-    P0 = np.array([yg[0], lg[0], a_start])       # unknowns: y0, l0, alpha0
-    dim_s = replace(dim, alpha0=a_start)
-    near = mesh < min(0.05, 0.5 * math.sqrt(2.0 * a_start))
-    if np.any(near):
-        Y0[:, near] = pole_state(emap.s(mesh[near], a_start), h0, P0[0], P0[1], dim_s,
-                                 series_order, kg)
+    mesh, Y0, P0 = _initial_iterate(dim, guess, h0, a_guess, a_start, emap, mesh_nodes, s_eps,
+                                    series_order, kg)
 
     def fun(sig, Y, P):
         a0 = P[2]
@@ -316,6 +288,43 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
 
     res = solve_bvp(fun, bc, mesh, Y0, p=P0, tol=tol, max_nodes=max_nodes, verbose=verbose,
                     bc_tol=tol)
+    return _area_result(res, dim, emap, h0, edge, tol, kg, t_start)
+
+
+def _initial_iterate(dim, guess, h0, a_guess, a_start, emap, mesh_nodes, s_eps, series_order, kg):
+    """(mesh in sigma, Y0, P0 = (y0, l0, alpha0)): the guess moved by the edge map to a_start,
+    on its own nodes (thinned to mesh_nodes) merged with the coat-edge band, the pole series
+    near the pole."""
+    dim_g = replace(dim, alpha0=a_guess)
+    ag = np.asarray(guess["alpha"], float)
+    keep = np.concatenate([[True], np.diff(ag) > 0])
+    ag = ag[keep]
+    xg, yg, pg, hg, lg = (np.asarray(guess[k_], float)[keep] for k_ in ("x", "y", "psi", "h", "lam"))
+    if "L" in guess:
+        Lg = np.asarray(guess["L"], float)[keep]
+    else:
+        Lg = xg * xg * np.gradient(dim_g.k(ag) * (hg - dim_g.c(ag)), ag, edge_order=2)
+    if not kg:
+        Lg = Lg / dim_g.k(ag)                    # the paper's l = L / k
+    s_g = np.sqrt(2.0 * ag)
+    # the guess's nodes (an adapted mesh when the guess is a BVP solution, and sigma = s for
+    # the guess's own coat area), thinned: solve_bvp only inserts nodes, they pile up along a walk
+    s_m = s_g
+    if len(s_m) > mesh_nodes:
+        s_m = s_m[np.unique(np.round(np.linspace(0, len(s_m) - 1, mesh_nodes)).astype(int))]
+    mesh = _merged_mesh(dim_g, s_m, s_eps, emap.S)
+    Y0 = np.vstack([np.interp(mesh, s_g, v) for v in (xg, yg, pg, hg, Lg, lg)])
+    Y0[0] = np.maximum(Y0[0], 0.5 * mesh)       # keep x > 0 near the pole
+    P0 = np.array([yg[0], lg[0], a_start])       # unknowns: y0, l0, alpha0
+    near = mesh < min(0.05, 0.5 * math.sqrt(2.0 * a_start))
+    if np.any(near):
+        Y0[:, near] = pole_state(emap.s(mesh[near], a_start), h0, P0[0], P0[1],
+                                 replace(dim, alpha0=a_start), series_order, kg)
+    return mesh, Y0, P0
+
+
+def _area_result(res, dim, emap, h0, edge, tol, kg, t_start) -> AreaResult:
+    """The AreaResult of a solve_bvp result in sigma (arrays over alpha, energies, the sol in s)."""
     y0, l0, a0 = (float(v) for v in res.p)
     dim_f = replace(dim, alpha0=a0)
     sig_n, Yn = res.x, res.y
@@ -326,12 +335,13 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
     s_a = float(s_n[0])
     x_edge = float(Yn[0, -1])
     en = _energies_sigma(res.sol, sig_n, emap, dim_f, s_a, h0, x_edge)
+    sol = SolutionInS(res.sol, emap, a0)
     b = BVPResult(status="ok" if res.status == 0 else "failed", code=int(res.status), message=str(res.message),
                   **with_pole(s_n, Yn, h0, y0, l0, dim_f), tip_curvature=h0, tip_height=y0,
                   tip_tension=l0, edge_radius=x_edge, edge_curvature=float(Yn[3, -1]),
                   edge_tension=float(Yn[5, -1]), energies=en, n_nodes=int(len(sig_n)),
                   seconds=time.perf_counter() - t_start, edge=edge, s_eps=s_a,
-                  sol=SolutionInS(res.sol, emap, a0) if kg else MomentAsKL(SolutionInS(res.sol, emap, a0), dim_f.k))
+                  sol=sol if kg else MomentAsKL(sol, dim_f.k))
     return AreaResult(h0=h0, alpha0=a0, dim=dim_f, bvp=b, bvp_tol=tol)
 
 
@@ -478,18 +488,7 @@ def locate_fold(dim: Dimensionless, guess, h0_lo: float, h0_hi: float, kind: str
     if kind not in ("maximum", "minimum"):
         raise ValueError("kind must be 'maximum' or 'minimum'")
     t0 = time.perf_counter()
-    bank = _Bank(dim, edge, tol, solve_kw)
-    if isinstance(guess, (AreaResult, BVPResult)):
-        bank.seed = guess_from_result(guess)
-        if isinstance(guess, AreaResult):
-            seeds = [guess, *seeds]
-    else:
-        bank.seed = guess
-    for sd in seeds:
-        if sd.bvp.edge == edge and sd.bvp_tol == tol:
-            bank.add(sd)
-        else:
-            bank.warm[sd.h0] = sd
+    bank = _seeded_bank(dim, guess, edge, tol, seeds, solve_kw)
     sign = -1.0 if kind == "maximum" else 1.0
     failures = []
 
@@ -509,14 +508,40 @@ def locate_fold(dim: Dimensionless, guess, h0_lo: float, h0_hi: float, kind: str
                                  f"failed: {failures[-1][1]}")
     opt = minimize_scalar(f, bounds=(h0_lo, h0_hi), method="bounded",
                           options={"xatol": xatol, "maxiter": 200})
-    # the best solved point (Brent's last probe is not always the best)
     good = {h: r for h, r in bank.pts.items() if h0_lo <= h <= h0_hi}
     if not good:
         raise FoldSolveError(f"no converged solve in [{h0_lo}, {h0_hi}]: {failures[:3]}")
+    out = _fold_readout(dim, good, sign, h0_lo, h0_hi, xatol, kbt)
+    out.update(turn=kind, edge=edge, tol=tol, solves=bank.solves, brent_evaluations=int(opt.nfev),
+               failures=failures, seconds=time.perf_counter() - t0,
+               points=sorted(bank.pts.values(), key=lambda p: p.h0))
+    return out
+
+
+def _seeded_bank(dim, guess, edge, tol, seeds, solve_kw) -> "_Bank":
+    """A bank of solved points warm-started from `guess` and `seeds` (those of the same edge
+    and tol count as solved, the others only as warm starts)."""
+    bank = _Bank(dim, edge, tol, solve_kw)
+    if isinstance(guess, (AreaResult, BVPResult)):
+        bank.seed = guess_from_result(guess)
+        if isinstance(guess, AreaResult):
+            seeds = [guess, *seeds]
+    else:
+        bank.seed = guess
+    for sd in seeds:
+        if sd.bvp.edge == edge and sd.bvp_tol == tol:
+            bank.add(sd)
+        else:
+            bank.warm[sd.h0] = sd
+    return bank
+
+
+def _fold_readout(dim, good: dict, sign: float, h0_lo, h0_hi, xatol, kbt) -> dict:
+    """The fold from the solved points on the bracket: the best one (Brent's last probe is not
+    always the best), a parabola through the three best (A is flat there, so this moves A by far
+    less than the solve tolerance; h0 improves to ~xatol), and whether it is interior."""
     hbest = min(good, key=lambda h: sign * good[h].alpha0)
     r = good[hbest]
-    # parabola through the three best points: the fold's h0 and area (area is flat there, so
-    # this changes A by far less than the solve tolerance; h0 improves to ~xatol)
     hs = np.array(sorted(good, key=lambda h: abs(h - hbest))[:3])
     a_par, h_par = r.alpha0, hbest
     if len(hs) == 3:
@@ -530,7 +555,6 @@ def locate_fold(dim: Dimensionless, guess, h0_lo: float, h0_hi: float, kind: str
     interior = (hbest - h0_lo) > 10 * xatol + 1e-6 * span and (h0_hi - hbest) > 10 * xatol + 1e-6 * span
     R0 = dim.R0
     return {
-        "turn": kind, "edge": edge, "tol": tol,
         "coat_area_nm2": alpha_to_area(r.alpha0, R0), "alpha0": r.alpha0,
         "h0": hbest, "tip_curvature_per_nm": hbest / R0,
         "coat_area_parabola_nm2": alpha_to_area(a_par, R0),
@@ -540,7 +564,5 @@ def locate_fold(dim: Dimensionless, guess, h0_lo: float, h0_hi: float, kind: str
         "edge_tension_pN_per_nm": r.bvp.edge_tension * dim.tension_unit_pN_per_nm,
         "energies_kBT": energies_kBT(r.bvp.energies, r.dim, kbt),
         "first_integral_max": r.bvp.first_integral_max, "n_nodes": r.bvp.n_nodes,
-        "interior": bool(interior), "solves": bank.solves, "brent_evaluations": int(opt.nfev),
-        "failures": failures, "seconds": time.perf_counter() - t0, "result": r,
-        "points": sorted(bank.pts.values(), key=lambda p: p.h0),
+        "interior": bool(interior), "result": r,
     }
