@@ -53,6 +53,8 @@ class Fold:
     tip_height_after_nm: Optional[float] = None
     energy_total_before_kBT: Optional[float] = None
     energy_total_after_kBT: Optional[float] = None
+    method: Optional[str] = None                 # traced: "stiffness root" | "parabola"
+    refinement_probes: Optional[int] = None      # traced: solves that refined it
     note: str = ""
 
     def as_dict(self) -> dict:

@@ -135,6 +135,11 @@ class SceneSolver:
         free = SceneSolver(Scene(free_cfg)).solve(Scene(free_cfg))
         if not free.converged:
             return free
+        return self.held_start(scene, free)
+
+    def held_start(self, scene: Scene, free: Solution) -> Solution:
+        """A free (unloaded) solution of this scene re-solved in the loaded NLP at its own
+        displacement: zero force, the same shape, on the free solution's own mesh."""
         p, _ = self.parameters(scene, 0.0, nodes=free.alpha_nodes,   # the free solution's own mesh
                                lam_edge=free.lam_edge)
         lam_g = np.concatenate([free.lam_g, [0.0]])   # zero force

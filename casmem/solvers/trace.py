@@ -47,15 +47,24 @@ VREL_TOL = 1e-10    # relative change of v that ends the secant
 # the displacements the tracer holds (dead loads under displacement control, casmem.model.loads)
 CONTROLS = {"coat_pull": "coat mean height", "collar_pinch": "collar mean radius"}
 assert set(CONTROLS) <= set(LOADS)
+# The collar band (held as the neck's handle) is BAND_AREA_C0SQ / C0^2 wide for coat-area traces:
+# 2,000 nm^2 at C0 = 0.02 1/nm, scaled like the bud's area 4 pi / C0^2 (6.4% of it). A fixed
+# 2,000 nm^2 band covers 80% of the coat at C0 = 0.05 (closed fold 2,426 nm^2): its mean radius
+# is then mostly flat membrane, moves ~20x less than the neck and turns back on the unstable
+# branch, so the trace jumped across the closed fold and stopped (issue 14).
+BAND_AREA_C0SQ = 2000.0 * 0.02 ** 2
+NECK_TOL_NM = 1e-4   # the neck stop is landed on to this (nm)
 
 
 class Control:
     """One generalized displacement held by a constraint (a load with displacement control)."""
 
-    def __init__(self, scene: Scene, kind: str):
+    def __init__(self, scene: Scene, kind: str, band_width: Optional[float] = None):
         cfg = copy.deepcopy(scene.cfg)
         cfg["load"] = dict(cfg.get("load") or {}, type=kind, control="displacement", value=0.0,
                            band_start=None)
+        if band_width is not None:
+            cfg["load"]["band_width"] = float(band_width)
         self.kind = kind
         self.scene = Scene(cfg)
         self.solver = SceneSolver(self.scene)
@@ -82,6 +91,20 @@ class Control:
         """This control's displacement of any solution (every load NLP shares the variables)."""
         p, _ = self.solver.parameters(scene, 0.0, nodes=sol.alpha_nodes)
         return self.solver.problem.load_displacement(sol.w, p)
+
+
+def trace_band_width(scene: Scene) -> float:
+    """The collar band width (nm^2) the tracer holds: for a coat-area scan BAND_AREA_C0SQ / C0^2
+    (2,000 nm^2 at C0 = 0.02 1/nm, scaled like the bud; fixed for the whole trace, so that the
+    control does not change along it), else load.band_width (a C0 scan: 2,000 nm^2 by default).
+
+    Both ways off the scaling fail on the phase diagram's unstable branches: 2,000 nm^2 at
+    C0 = 0.05 (80% of the closed-fold coat) and at C0 = 0.01 (1.6% of a closed bud: at
+    lambda0 = 0.00877 pN/nm the collar control stalls on the 60,000 nm^2 long unstable branch)."""
+    c0 = scene.get("coat.spontaneous_curvature")
+    if scene.get("scan.parameter") == "coat.area" and c0:
+        return BAND_AREA_C0SQ / c0 ** 2
+    return float(scene.get("load.band_width"))
 
 
 @dataclass(frozen=True)
@@ -112,13 +135,23 @@ class TracePoint:
 
 class Tracer(Driver):
     """Trace the free equilibria F(v, zc) = 0 from the free solution at scan.start
-    (scan.method: trace)."""
+    (scan.method: trace).
+
+    A local trace (the continuation's step across a fold, Continuation.traced_step) starts
+    from `start` = (value, free Solution) instead, and ends at `until` once back on a stable
+    branch moving forward (or, with no fold on the way, once the first branch passes it);
+    `history`: earlier free solutions (value, Solution) of the first branch, used only for
+    the energy barriers (never emitted).
+    """
 
     method = "trace"
     dz_max = 0.05          # largest step of the held displacement (R0 units: 1 nm)
 
-    def __init__(self, scene: Scene, writer=None, progress: bool = True, on_step=None):
+    def __init__(self, scene: Scene, writer=None, progress: bool = True, on_step=None, *,
+                 start: Optional[tuple] = None, until: Optional[float] = None,
+                 history: Optional[list] = None):
         super().__init__(scene, writer, progress, on_step)
+        self.start, self.until, self.history = start, until, list(history or [])
         sc = scene
         if self.par is None:
             raise ValueError("tracing needs scan.parameter")
@@ -126,7 +159,8 @@ class Tracer(Driver):
             raise ValueError("tracing holds the coat height or the neck itself: use it without a load")
         self.points: list = []
         self.barriers: list = []
-        self.controls = {k: Control(sc, k) for k in CONTROLS}
+        self.band_width = trace_band_width(sc)
+        self.controls = {k: Control(sc, k, self.band_width) for k in CONTROLS}
         self.free_solver = SceneSolver(sc)
         self.control = "coat_pull"
         self.direction = -1.0       # deeper bud: lower coat height, then a narrower collar
@@ -213,6 +247,8 @@ class Tracer(Driver):
 
     # --- the curve ---------------------------------------------------------------------
     def first_point(self) -> Optional[TracePoint]:
+        if self.start is not None:
+            return self.point_from(*self.start)
         v = self.v_start
         free = self.ctl.solver.free_start(self.at(v))
         self.solves += 1
@@ -223,6 +259,25 @@ class Tracer(Driver):
         slope, s1 = self.dF_dv(v, free, zc)
         return self.make_point(v, zc, free, 1.0 if slope is None else slope, 2,
                                free.seconds + s1.seconds)
+
+    def point_from(self, v: float, free: Solution) -> Optional[TracePoint]:
+        """A free solution (of the unloaded NLP, same mesh size) as the first traced point: the
+        held NLP at its displacement, warm-started from it with zero force."""
+        self.check_interrupt()
+        self.solves += 1
+        sol = self.ctl.solver.held_start(self.at(v), free)
+        if not sol.converged:
+            self.stopped_by = f"the start at {self.par} = {v:g} does not solve with the {CONTROLS[self.control]} held"
+            return None
+        zc = sol.load_displacement
+        slope, s1 = self.dF_dv(v, sol, zc)
+        if slope is None:
+            self.stopped_by = f"no dF/d{self.par} at the start {self.par} = {v:g}"
+            return None
+        return self.make_point(v, zc, sol, slope, 2, sol.seconds + s1.seconds)
+
+    def past_until(self, v: float) -> bool:
+        return self.until is not None and (v - self.until) * self.forward >= -1e-12 * abs(self.until)
 
     def dF_dv(self, v, sol, zc, control=None):
         """(dF/dv by a forward difference (None if that solve fails), the extra solve)."""
@@ -304,6 +359,8 @@ class Tracer(Driver):
         if last.control != "free":      # drop the control's multiplier row (the last block)
             warm = replace(warm, lam_g=warm.lam_g[:-1])
         v = last.value + self.forward * dv
+        if self.past_until(v):
+            v = self.until
         self.check_interrupt()
         self.solves += 1
         sol = self.free_solver.solve(self.scene.with_value(self.par, v), warm)
@@ -333,8 +390,6 @@ class Tracer(Driver):
                 if self.stopped_by:
                     break
                 continue
-            if self.control != "free":
-                self.check_fold(pt)
             self.emit_point(pt)
             self.bar.update(f"{self.par}={pt.value:.6g} {pt.branch}")
             if self.stopped_by:
@@ -353,6 +408,7 @@ class Tracer(Driver):
                                    f"{self.points[-1].value:.8g} (a fold that no held "
                                    f"displacement could pass?); try more mesh.intervals")
             return None
+        pt = self.at_neck_stop(pt)
         self.stop_reached(pt)
         self.dv = min(2 * self.dv, self.dv_max)
         return pt
@@ -365,11 +421,18 @@ class Tracer(Driver):
         zc = last.zc + self.direction * self.dz
         res = self.equilibrium(zc, self.predict(zc), last.solution, last.dF_dv)
         ok = res is not None
+        turned = False
         if ok:
             v, sol, slope, nsol, secs = res
             # keep the curve resolved: limit the change in v and in H(0) per step
             if (abs(v - last.value) > self.dv_max or self.h0_jump(last.solution, sol)) and self.dz > 1e3 * dz_min:
                 ok = False
+            # F(v, Z) = 0 gives dF/dv v' + dF/dZ Z' = 0 along the curve: where the held
+            # displacement itself turns back (Z' = 0), dF/dv changes sign. A step across that
+            # has left the curve's continuation (it lands on the far side of the turn and walks
+            # back): refuse it at any step size (issue 14: a spurious fold at lambda0 = 0.01 pN/nm).
+            if last.control == self.control and slope * last.dF_dv < 0:
+                ok, turned = False, True
         if not ok:
             self.dz *= 0.5
             self.fails += 1
@@ -380,11 +443,15 @@ class Tracer(Driver):
                 if last.branch == "stable" and self.moving_forward():
                     self.go_free()      # a stable branch needs no control
                     return None
+                why = (f"the held displacement turns back there (dF/d{self.par} changes sign) and no other "
+                       "control passes" if turned else "try more mesh.intervals")
                 self.stopped_by = (f"the traced branch cannot be continued beyond {self.par} = "
                                    f"{last.value:.8g} ({CONTROLS[self.control]} "
-                                   f"{last.zc * self.R0:.6g} nm); try more mesh.intervals")
+                                   f"{last.zc * self.R0:.6g} nm); {why}")
             return None
         pt = self.make_point(v, zc, sol, slope, nsol, secs)
+        self.check_fold(pt)
+        pt = self.at_neck_stop(pt)
         self.stop_reached(pt)
         if nsol <= 4 and self.fails == 0:
             self.dz = min(1.5 * self.dz, self.dz_max)
@@ -397,37 +464,216 @@ class Tracer(Driver):
         if self.writer is not None:
             self.writer.meta["barriers"] = self.barriers
             self.writer.meta["equal_energy_value"] = self.equal_energy()
+            self.writer.meta["collar_band_nm2"] = self.band_width
             self.writer.meta["branch"] = ("stable / unstable: sign of d^2E*/dZ^2 at fixed " + self.par +
                                           ", Z the held displacement (coat mean height or collar "
                                           "mean radius); unknown: the stiffness solves failed")
 
     def stop_reached(self, pt: TracePoint) -> bool:
+        neck = pt.solution.neck_radius()
+        if self.neck_stop is not None and neck is not None and neck * self.R0 < self.neck_stop:
+            self.stopped_by = f"neck radius below {self.neck_stop:g} nm at {self.par} = {pt.value:.6g}"
+            return True
+        if self.until is not None and self.past_until(pt.value) and (
+                not self.folds and not self._pending_folds
+                or (pt.branch == "stable" and (pt.value - self.points[-1].value) * self.forward > 0)):
+            self.stopped_by = f"reached {self.par} = {self.until:.8g}" + (
+                " after the folds" if self.folds or self._pending_folds else "")
+            return True
         # the unstable branch runs back past scan.start: only the far end (or a sign
         # change of the parameter) ends the trace
         if (pt.value - self.v_stop) * self.forward > 0 or pt.value * self.v_start < 0:
             self.stopped_by = f"{self.par} reached the end of the scan ({self.v_stop:g}) at {pt.value:.6g}"
             return True
-        neck = pt.solution.neck_radius()
-        if self.neck_stop is not None and neck is not None and neck * self.R0 < self.neck_stop:
-            self.stopped_by = f"neck radius below {self.neck_stop:g} nm at {self.par} = {pt.value:.6g}"
-            return True
         return False
+
+    def at_neck_stop(self, pt: TracePoint, n_bisect: int = 40) -> TracePoint:
+        """pt if its neck is not below the stop; else the point where the neck crosses the stop
+        (within NECK_TOL_NM, on its narrow side), bisected between the last point and pt: in
+        the parameter on a free branch, in the held displacement otherwise. The trace used to
+        stop at the first point past the stop (2,569 instead of ~2,519 nm^2 at lambda0 = 0.2154
+        pN/nm, C0 = 0.05 1/nm; issue 14)."""
+        if self.neck_stop is None or not self.points:
+            return pt
+        target = self.neck_stop / self.R0
+
+        def neck(s):
+            n = s.neck_radius()
+            return np.inf if n is None else n
+        last = self.points[-1]
+        if neck(pt.solution) >= target or neck(last.solution) < target:
+            return pt
+        lo, hi = last, pt
+        for _ in range(n_bisect):
+            if abs(neck(hi.solution) - target) * self.R0 <= NECK_TOL_NM:
+                break
+            if hi.control == "free":
+                v = 0.5 * (lo.value + hi.value)
+                sol = self._free_between(v, lo, hi)
+                if sol is None:
+                    break
+                mid = TracePoint(v, float("nan"), "free", sol, float("nan"), float("nan"), 1, sol.seconds)
+            else:
+                if lo.control != hi.control:
+                    break
+                z = 0.5 * (lo.zc + hi.zc)
+                res = self.equilibrium(z, 0.5 * (lo.value + hi.value), lo.solution, lo.dF_dv)
+                if res is None:
+                    break
+                mid = self.make_point(res[0], z, res[1], res[2], res[3], res[4])
+            if neck(mid.solution) >= target:
+                lo = mid
+            else:
+                hi = mid
+        return hi
+
+    def _free_between(self, v: float, lo: TracePoint, hi: TracePoint) -> Optional[Solution]:
+        """The free solution at v between two points of a stable branch: warm-started from lo,
+        else from hi, else in two half steps from lo (a closing neck is hard to solve)."""
+        def free(p):
+            return p.solution if p.control == "free" else replace(p.solution, lam_g=p.solution.lam_g[:-1])
+        sc = self.scene.with_value(self.par, v)
+        for warm in (free(lo), free(hi)):
+            self.check_interrupt()
+            self.solves += 1
+            sol = self.free_solver.solve(sc, warm)
+            if sol.converged:
+                return sol
+        self.check_interrupt()
+        self.solves += 1
+        half = self.free_solver.solve(self.scene.with_value(self.par, 0.5 * (lo.value + v)), free(lo))
+        if not half.converged:
+            return None
+        self.solves += 1
+        sol = self.free_solver.solve(sc, half)
+        return sol if sol.converged else None
 
     # --- folds -------------------------------------------------------------------------
     def check_fold(self, pt: TracePoint) -> None:
-        """v turns between the last two points and `pt` (same control): refine the turning
-        point. The fold is recorded with `pt`, so an interrupted run cannot lose it."""
-        if len(self.points) < 2:
-            return
-        a, b, c = self.points[-2], self.points[-1], pt
-        if (b.value - a.value) * (c.value - b.value) >= 0:
-            return
-        if "free" in (a.control, b.control, c.control):
-            return
-        self.add_fold(self.refine_fold(a, b, c))
+        """The stability changed between the last point and `pt` (held controls): a fold of the
+        free problem lies between them (the stiffness changes sign exactly there); refine it.
+        The fold is recorded with `pt`, so an interrupted run cannot lose it.
 
-    def refine_fold(self, a: TracePoint, b: TracePoint, c: TracePoint, xtol: float = 1e-7) -> Fold:
-        """Extremum of v(zc) on [a.zc, c.zc] by successive parabolic interpolation.
+        A label change, not a turn of v among three points, is the test: a trace that starts
+        within one step of a fold (the continuation's traced step) has no point on the far side
+        of v's extremum, and v can turn with the held displacement (no change of stability)."""
+        if not self.points:
+            return
+        a, b = self.points[-1], pt
+        if "free" in (a.control, b.control) or "unknown" in (a.branch, b.branch) or a.branch == b.branch:
+            return
+        fold = self.refine_fold(a, b)
+        if fold is None:
+            self.event(f"trace: the stability changes between {self.par} = {a.value:.8g} and {b.value:.8g} "
+                       f"but no root of the stiffness is bracketed there")
+            return
+        self.add_fold(fold)
+
+    def refine_fold(self, a: TracePoint, b: TracePoint) -> Optional[Fold]:
+        """The turning point of v between a and b (whose stabilities differ), at the root of
+        the stiffness.
+
+        Along the traced curve F(v, Z) = 0, dv/dZ = k / (dF/dv) with k = -dF/dZ the stiffness
+        (dF/dv stays finite), so v turns exactly where k = 0, where the free problem's KKT
+        matrix is singular. The root is bracketed by the labels of a and b and found by
+        regula falsi (Illinois) on k(Z), each probe an equilibrium solve plus one KKT
+        sensitivity; the fold's value is a solved point's v, whose error goes like v'' dZ^2.
+        The current control is tried first, then the other one. If neither finds the root
+        (a failed probe; a sign change through a pole of k, where a held problem loses its
+        minimum, is not a root), the fold falls back to parabolic interpolation of v(Z) over
+        the last points (`refine_fold_parabola`), exact only to the curve's cubic term
+        (measured: 1e-6 to 1e-4 relative on coarse scan grids, issue 14).
+        """
+        for control in [self.control] + [k for k in CONTROLS if k != self.control]:
+            if control not in CONTROLS:
+                continue
+            res = self.stiffness_root(control, a, b)
+            if res is not None:
+                return self.fold_record(control, *res)
+        trio = self.points[-2:] + [b]
+        if len(trio) == 3 and "free" not in {p.control for p in trio} and \
+                (trio[1].value - trio[0].value) * (trio[2].value - trio[1].value) < 0:
+            return self.refine_fold_parabola(*trio)
+        return None
+
+    def stiffness_root(self, control: str, a: TracePoint, b: TracePoint, ztol: float = 1e-7,
+                       max_iter: int = 30):
+        """(z, v, solution, k, probes) at k(z) = 0 for `control` between a and b, or None.
+
+        ztol: the bracket width in Z (R0 units) that ends the search; v is flat at the root,
+        so its error is ~ v'' ztol^2 (v'' ~ 1e3 nm^2 / R0^2 at C0 = 0.02 to 0.05: < 1e-10 nm^2).
+        """
+        ic = list(CONTROLS).index(control)
+        pts = []
+        for p in (a, b):
+            z = p.displacements[ic]
+            if p.control == control and math.isfinite(p.stiffness):
+                k = p.stiffness
+            else:
+                k, _ = self.stiffness(p.value, z, p.solution, control=control)
+            if not math.isfinite(k):
+                return None
+            pts.append((z, p.value, p.solution, k, p.dF_dv if p.control == control else None))
+        if pts[0][0] == pts[1][0] or pts[0][3] * pts[1][3] > 0:
+            return None
+        lo, hi = pts
+        probes = list(pts)
+        klo, khi = lo[3], hi[3]      # Illinois: the end kept twice in a row has its k halved
+        side = 0
+        for _ in range(max_iter):
+            if klo == 0.0 or khi == 0.0 or abs(hi[0] - lo[0]) <= ztol:
+                break
+            z = (lo[0] * khi - hi[0] * klo) / (khi - klo)
+            near = min((lo, hi), key=lambda q: abs(q[0] - z))
+            v_guess = lo[1] + (hi[1] - lo[1]) * (z - lo[0]) / (hi[0] - lo[0])
+            slope = near[4]
+            if slope is None:
+                slope, _ = self.dF_dv(near[1], near[2], near[0], control)
+                if slope is None:
+                    return None
+            res = self.equilibrium(z, v_guess, near[2], slope, control=control)
+            if res is None:
+                return None
+            v, sol, sl, _, _ = res
+            k, _ = self.stiffness(v, z, sol, control=control)
+            if not math.isfinite(k):
+                return None
+            new = (z, v, sol, k, sl)
+            probes.append(new)
+            if k * klo > 0:
+                lo, klo = new, k
+                if side == -1:
+                    khi *= 0.5
+                side = -1
+            else:
+                hi, khi = new, k
+                if side == 1:
+                    klo *= 0.5
+                side = 1
+        best = min((lo, hi), key=lambda q: abs(q[3]))
+        if abs(best[3]) > 1e-2 * max(abs(pts[0][3]), abs(pts[1][3])):
+            return None          # not a root: k changed sign through a pole (or did not converge)
+        return best[0], best[1], best[2], best[3], probes
+
+    def fold_record(self, control, z, v, sol, k, probes) -> Fold:
+        dim, kbt = self.scene.dimensionless(), self.scene.kbt
+        ends = (probes[0][1], probes[1][1])          # the values at the traced points a and b
+        turn = "maximum" if (v - ends[0]) + (v - ends[1]) > 0 else "minimum"
+        neck = sol.neck_radius()
+        return Fold(
+            parameter=self.par, kind="traced", turn=turn, value=float(v),
+            held=CONTROLS[control], held_displacement_nm=float(z * self.R0),
+            tip_curvature_per_nm=sol.tip_curvature / self.R0, tip_height_nm=sol.tip_height * self.R0,
+            neck_radius_nm=None if neck is None else neck * self.R0,
+            energy_total_kBT=float(energy.to_kBT(sol.energies["total"], dim, kbt)),
+            energy_bending_H2_kBT=float(energy.to_kBT(sol.energies["bending_H2"], dim, kbt)),
+            value_nearest_solution=float(v), method="stiffness root", refinement_probes=len(probes) - 2,
+            note="turning point of the traced equilibrium curve (root of d^2E*/dZ^2 at fixed "
+                 + self.par + "); the stability changes here")
+
+    def refine_fold_parabola(self, a: TracePoint, b: TracePoint, c: TracePoint, xtol: float = 1e-7) -> Fold:
+        """Extremum of v(zc) on [a.zc, c.zc] by successive parabolic interpolation (the
+        fallback of `refine_fold`).
 
         zc is the displacement of the control now in use (every point knows both), so a
         fold that straddles a switch of control is refined the same way.
@@ -471,14 +717,19 @@ class Tracer(Driver):
             neck_radius_nm=None if sol.neck_radius() is None else sol.neck_radius() * self.R0,
             energy_total_kBT=float(energy.to_kBT(at_fold(lambda s: s.energies["total"]), dim, kbt)),
             energy_bending_H2_kBT=float(energy.to_kBT(at_fold(lambda s: s.energies["bending_H2"]), dim, kbt)),
-            value_nearest_solution=top.value,
-            note="turning point of the traced equilibrium curve; the stability changes here")
+            value_nearest_solution=top.value, method="parabola",
+            note="turning point of the traced equilibrium curve (parabola through three points: the "
+                 "stiffness root was not found); the stability changes here")
 
     # --- energy barrier ----------------------------------------------------------------
     def segments(self):
-        """Split the points at the folds into monotone-in-v segments."""
-        segs, cur = [], [self.points[0]]
-        for p in self.points[1:]:
+        """Split the points (after the `history` of the first branch) at the folds into
+        monotone-in-v segments."""
+        hist = [TracePoint(v, float("nan"), "free", sol, float("nan"), float("nan"), 0, 0.0)
+                for v, sol in self.history if (v - self.points[0].value) * self.forward < 0]
+        pts = hist + self.points
+        segs, cur = [], [pts[0]]
+        for p in pts[1:]:
             if len(cur) >= 2 and (cur[-1].value - cur[-2].value) * (p.value - cur[-1].value) < 0:
                 segs.append(cur)
                 cur = [cur[-1]]
