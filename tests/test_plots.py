@@ -50,7 +50,8 @@ def test_a_jump_shows_the_shapes_on_both_sides(tmp_path):
     run = scan(tmp_path, "jump", {"membrane": {"tension": 0.02},
                                   "scan": {"parameter": "coat.area", "start": 19000, "stop": 21000, "steps": 3}})
     assert [r["flag"] for r in run.rows][-1] == "jump" and run.folds
-    assert names(run.plots) == SHAPES
+    # the jump is traced (both folds): its bistable range has a barrier figure too
+    assert names(run.plots) == SHAPES | {"barrier.png"}
     curves = text(tmp_path / "jump" / "shapes.png")["Curves"].splitlines()
     assert curves == ["A_coat = 19,000 nm^2", "A_coat = 20,000 nm^2 (before the jump)",
                       "A_coat = 21,000 nm^2 (after the jump)"]

@@ -74,6 +74,8 @@ def assert_same_run(got: Path, ref: Path):
     assert json.dumps(ja["folds"]) == json.dumps(jb["folds"])
     assert [e for e in ja["events"] if not e.startswith("resumed")] == jb["events"]
     assert ja["config"] == jb["config"]
+    for key in ("barriers", "equal_energy_value"):       # a traced jump's bistable range
+        assert json.dumps(ja.get(key)) == json.dumps(jb.get(key)), key
 
 
 @pytest.fixture(scope="module")
@@ -87,6 +89,11 @@ def reference(tmp_path_factory):
     assert "jump" in flags and flags[-1] == "stop", flags
     meta = json.loads((d / "out" / "run.json").read_text())
     assert any(s["substeps"] > 1 for s in meta["steps"])
+    # the jump is a traced sub-walk inside one step (both folds, the barriers), which a
+    # resume from the record before it (the "jump" case below) must retrace bit for bit
+    assert [(f["kind"], f["turn"]) for f in meta["folds"]] == [("traced", "maximum"), ("traced", "minimum")]
+    assert any(e.startswith("traced from") and "2 fold(s)" in e for e in meta["events"])
+    assert meta["barriers"] and meta["equal_energy_value"] is not None
     return cfg, d / "out"
 
 
@@ -219,6 +226,39 @@ def test_sigint_in_process_stops_between_steps_and_resumes(reference, tmp_path):
     assert 0 < n_done < len(table(ref))
     w2 = RunWriter(out, scene, scene.structure(), resume=True)
     assert len(w2.records) == n_done
+    cont = Continuation(scene, writer=w2, progress=False).run()
+    w2.events.append(f"stopped: {cont.stopped_by}")
+    w2.flush(final=True, status="finished")
+    assert_same_run(out, ref)
+
+
+def test_sigint_inside_a_traced_jump_resumes_to_the_uninterrupted_result(reference, tmp_path, monkeypatch):
+    """Ctrl-C in the middle of the traced sub-walk of the jump step (between two traced
+    points, past the open fold): the step is not recorded, and the resumed run traces it again
+    from the record before, to the same rows, folds, events and barriers."""
+    from casmem.solvers.continuation import Continuation
+    from casmem.solvers.trace import Tracer
+    from casmem.io.rundir import RunWriter
+    from casmem.model.scene import scene_from_config
+    cfg, ref = reference
+    scene = scene_from_config(cfg)
+    out = tmp_path / "out"
+    w = RunWriter(out, scene, scene.structure())
+    real, sent = Tracer.emit_point, []
+
+    def emit_point(self, pt):
+        real(self, pt)
+        if not sent and self.start is not None and self.folds:   # in the jump's trace, past a fold
+            os.kill(os.getpid(), signal.SIGINT)
+            sent.append(pt.value)
+    monkeypatch.setattr(Tracer, "emit_point", emit_point)
+    with pytest.raises(KeyboardInterrupt):
+        Continuation(scene, writer=w, progress=False).run()
+    assert sent
+    n_done = len(table(out))
+    assert table(out) == table(ref)[:n_done] and table(ref)[n_done]["flag"] == "jump"
+    monkeypatch.setattr(Tracer, "emit_point", real)
+    w2 = RunWriter(out, scene, scene.structure(), resume=True)
     cont = Continuation(scene, writer=w2, progress=False).run()
     w2.events.append(f"stopped: {cont.stopped_by}")
     w2.flush(final=True, status="finished")

@@ -1,11 +1,16 @@
 """Natural-parameter continuation over any numeric config key (scan.method: continuation).
 
 Each step re-solves the same NLP warm-started from the previous solution. A step
-that fails is retried in halved sub-steps. A step whose result jumps (the tip
-curvature or height changes much more than the previous step predicts) is tested
-for a fold by bisection: on a smooth branch the change shrinks with the step, at
-a fold (the branch ends and the solver lands on another one) it does not. Folds
-are recorded, never silently joined.
+that fails is retried in halved sub-steps. A step that fails even so, or whose result
+jumps (the tip curvature or height changes much more than the previous step predicts),
+is traced (casmem.solvers.trace, from the last converged solution to the step's value:
+both folds located at the root of the stiffness, landing on the other branch or on its
+neck stop) for coat growth (coat area or C0, upward, no load); other scans, or a trace
+that does not get there, keep the older way: bisection for the fold, then a jump to
+another branch. Folds are recorded, never silently joined.
+
+The neck stop (scan.stop_when.neck_radius_below) applies on every sub-step and is landed
+on to NECK_TOL_NM in the neck radius (docs/tracing.md).
 """
 from __future__ import annotations
 
@@ -16,6 +21,7 @@ import numpy as np
 
 from .driver import Driver, Step
 from .scene_solver import SceneSolver
+from .trace import NECK_TOL_NM
 from ..model import energy
 from ..model.scene import scan_values
 from ..result import Fold
@@ -48,6 +54,8 @@ class LoopState:
     fails: int = 0
     stopped_by: str = ""
     done: bool = False
+    barriers: Optional[list] = None    # the energy barriers of the last traced bistable range
+    equal_energy: Optional[float] = None   # where its open and closed branches have equal energy
 
 
 class Continuation(Driver):
@@ -62,14 +70,26 @@ class Continuation(Driver):
         self.max_halvings = scene.get("solver.max_halvings")
         self.jump_threshold = scene.get("solver.jump_threshold")
         self.neck_stop = scene.get("scan.stop_when.neck_radius_below")
+        self.barriers: list = []
+        self.equal_energy: Optional[float] = None
+        self.trace_notes: list = []        # what traced steps did (run.json events)
 
     # ------------------------------------------------------------------
     def solve_at(self, value, warm: Optional[Solution]) -> Solution:
         self.check_interrupt()
         return self.solver.solve(self.scene_at(value), warm)
 
-    def advance(self, v0, sol0: Optional[Solution], v1) -> Step:
-        """From a converged (v0, sol0) to v1, halving the step on failure."""
+    def past_neck_stop(self, sol: Solution) -> bool:
+        neck = sol.neck_radius() if sol.converged else None
+        return self.neck_stop is not None and neck is not None and neck * self.R0 < self.neck_stop
+
+    def advance(self, v0, sol0: Optional[Solution], v1, neck_rule: bool = True) -> Step:
+        """From a converged (v0, sol0) to v1, halving the step on failure.
+
+        With neck_rule, a sub-step whose neck is already below the neck stop ends the step
+        there (its value; `reached` the sub-step before it), so the stop rule sees every
+        sub-step (issue 13: a 4-step scan to 40,000 nm^2 passed the 5 nm neck on a sub-step
+        and failed at 40,000 instead)."""
         if sol0 is None:
             sol = self.solve_at(v1, None)
             return Step(v1, self.scene_at(v1), sol)
@@ -85,6 +105,11 @@ class Continuation(Driver):
             secs += s.seconds
             iters += max(s.iterations, 0)
             if s.converged:
+                if neck_rule and trial != v1 and self.past_neck_stop(s):
+                    st = Step(trial, self.scene_at(trial), replace(s, seconds=secs, iterations=iters),
+                              substeps, halvings)
+                    st.reached = (cur_v, cur)
+                    return st
                 cur_v, cur = trial, s
                 if trial == v1:
                     return Step(v1, self.scene_at(v1), replace(cur, seconds=secs, iterations=iters),
@@ -127,6 +152,87 @@ class Continuation(Driver):
         s = long.solve(sc, None)
         return s if s.converged else None
 
+    # --- traced steps (issue 14) ---------------------------------------------------------
+    def can_trace(self) -> bool:
+        """The tracer follows coat growth (area or C0, upward, no load) through folds."""
+        sc = self.scene
+        return (self.par in ("coat.area", "coat.spontaneous_curvature") and sc.get("load.type") is None
+                and sc.get("scan.stop") > sc.get("scan.start") and sc.get("coat.spontaneous_curvature") > 0)
+
+    def traced_step(self, v0, sol0: Solution, v1, step: Step) -> Optional[Step]:
+        """The step from a converged (v0, sol0) to v1 that plain continuation could not take (or
+        took with a jump), traced with a held displacement (casmem.solvers.trace).
+
+        The trace follows the equilibrium curve from v0: through the open-branch fold (at the
+        root of the stiffness), down the unstable branch, through the closed-branch fold and
+        along the stable branch it reaches, to v1 or to the neck stop, whichever comes first.
+        Without a fold on the way (a fast but smooth change, e.g. a closing neck) it stays on
+        the first branch. Folds are recorded (their exact values, both turns) and the energy
+        barriers kept. Returns the Step at v1 (flag jump after a fold) or at the neck stop
+        (flag stop), or None if the trace did not get there (the caller falls back to `jump`).
+        The trace is a sub-walk inside one step: nothing of it is recorded until the step is,
+        so a resumed run retraces it from the same record, bit for bit.
+        """
+        if not self.can_trace():
+            return None
+        from .trace import Tracer
+        hist = []
+        for s_ in self.steps:            # the current branch's earlier solutions (barriers)
+            if "jump" in s_.flag:
+                hist = []
+            if s_.solution.converged and s_.value is not None:
+                hist.append((s_.value, s_.solution))
+        try:
+            tr = Tracer(self.scene, progress=False, start=(v0, sol0), until=v1, history=hist)
+        except ValueError:
+            return None
+        tr._interrupts = self._interrupts      # Ctrl-C reaches the sub-walk
+        tr.walk(None)
+        if not tr.points or not tr.stopped_by.startswith(("reached", "neck")):
+            self.trace_notes.append(f"trace from {self.par} = {v0:.8g} toward {v1:.8g} did not get there "
+                                    f"({len(tr.points)} points, {len(tr.folds)} fold(s)): {tr.stopped_by}")
+            return None
+        last = tr.points[-1]
+        at_stop = tr.stopped_by.startswith("neck")
+        land_v = last.value if at_stop else v1
+        if last.control == "free" and last.value == land_v:
+            land = last.solution
+        else:
+            warm = last.solution if last.control == "free" else replace(last.solution, lam_g=last.solution.lam_g[:-1])
+            land = self.solve_at(land_v, warm)
+            if not land.converged:
+                self.trace_notes.append(f"trace from {self.par} = {v0:.8g} toward {v1:.8g}: the free solve at "
+                                        f"{land_v:.8g} failed ({land.message})")
+                return None
+        secs = step.solution.seconds + sum(p.seconds for p in tr.points)
+        flag = ("jump" if tr.folds else "") + (" stop" if at_stop else "")
+        for f in tr.folds:
+            self.record_traced_fold(f, land_v, land)
+        if len(tr.folds) >= 2:
+            self.barriers, self.equal_energy = tr.barriers, tr.equal_energy()
+        self.trace_notes.append(f"traced from {self.par} = {v0:.8g} toward {v1:.8g}: {len(tr.points)} points, "
+                                f"{tr.solves} solves, {len(tr.folds)} fold(s); {tr.stopped_by}")
+        return Step(land_v, self.scene_at(land_v), replace(land, seconds=secs), step.substeps + tr.solves,
+                    step.halvings, flag=flag.strip())
+
+    def record_traced_fold(self, f: Fold, land_v, land: Solution) -> None:
+        """A fold of a traced step; the one the followed branch ends at (a maximum in a growing
+        scan) carries the jump: from the fold to the landing solution."""
+        if f.turn != "maximum":
+            self.add_fold(replace(f, note="traced: the other stable branch begins at this fold; between the "
+                                          "two folds both branches are stable (bistable range)"))
+            return
+        dim = self.scene.dimensionless()
+        self.add_fold(replace(
+            f, value_last_on_branch=f.value, value_first_after_jump=land_v,
+            tip_curvature_before_per_nm=f.tip_curvature_per_nm,
+            tip_curvature_after_per_nm=land.tip_curvature / self.R0,
+            tip_height_before_nm=f.tip_height_nm, tip_height_after_nm=land.tip_height * self.R0,
+            energy_total_before_kBT=f.energy_total_kBT,
+            energy_total_after_kBT=float(energy.to_kBT(land.energies["total"], dim, self.scene.kbt)),
+            note="traced: the branch followed ends at this fold (root of the stiffness); the membrane "
+                 "snaps to the branch landed on"))
+
     def locate_fold(self, lo, sol_lo: Solution, hi, sol_hi: Solution, max_bisect: int = 16):
         """Bisect [lo, hi]; return (is_fold, lo, sol_lo, hi, sol_hi)."""
         d0 = distance(sol_lo, sol_hi, self.c0)
@@ -143,21 +249,51 @@ class Continuation(Driver):
         d_end = distance(sol_lo, sol_hi, self.c0)
         return d_end > 0.5 * d0, lo, sol_lo, hi, sol_hi
 
-    def refine_neck(self, v0, sol0, v1, sol1, target, n_bisect=12):
-        """Find where the neck radius crosses `target` (dimensionless) by bisection."""
+    def refine_neck(self, v0, sol0, v1, sol1, target, max_solves: int = 60):
+        """Where the neck radius crosses `target` (dimensionless): (value, solution) on the
+        narrow side, within NECK_TOL_NM of the threshold (or a bracket of 1e-9 relative).
+
+        Illinois regula falsi on neck(v) - target while both ends have a neck, bisection
+        otherwise. A solve that fails (a closing neck is hard: steps there often need
+        halving) is retried in halved sub-steps from the wide-neck end (which may itself pass
+        the stop: a new narrow end), then from the narrow end; only if all fail does the
+        refinement stop, on the last bracket. It used to give up on the first failed solve
+        (issue 13: the 3-step scan to 30,000 nm^2 reported its 1-2 nm row as the stop; issue
+        14: a 4.54 nm neck at lambda0 = 0.00215 pN/nm, C0 = 0.01 1/nm).
+        """
         def neck(s):
             n = s.neck_radius()
             return np.inf if n is None else n
+        tol = NECK_TOL_NM / self.R0
         lo, slo, hi, shi = v0, sol0, v1, sol1
-        for _ in range(n_bisect):
+        flo, fhi = neck(slo) - target, neck(shi) - target
+        wlo, whi = flo, fhi          # Illinois: the end kept twice in a row has its weight halved
+        side, solves = 0, 0
+        while abs(fhi) > tol and abs(hi - lo) > 1e-9 * abs(hi) and solves < max_solves:
             mid = 0.5 * (lo + hi)
+            if np.isfinite(wlo) and wlo != whi:
+                w = abs(hi - lo)      # the secant guess, kept inside the bracket
+                mid = min(max(hi - whi * (hi - lo) / (whi - wlo), min(lo, hi) + 1e-3 * w), max(lo, hi) - 1e-3 * w)
+            solves += 1
             s = self.solve_at(mid, slo)
             if not s.converged:
+                st = self.advance(lo, slo, mid)
+                s, mid = st.solution, st.value
+            if not s.converged:
+                s = self.solve_at(mid, shi)
+            if not s.converged:
                 break
-            if neck(s) >= target:
-                lo, slo = mid, s
+            f = neck(s) - target
+            if f >= 0:
+                lo, slo, flo, wlo = mid, s, f, f
+                if side == -1:
+                    whi *= 0.5
+                side = -1
             else:
-                hi, shi = mid, s
+                hi, shi, fhi, whi = mid, s, f, f
+                if side == 1:
+                    wlo *= 0.5
+                side = 1
         return hi, shi
 
     # ------------------------------------------------------------------
@@ -186,64 +322,97 @@ class Continuation(Driver):
         step = self.advance(prev_v, prev, v)
         prev_d, prev_h = st.prev_d, st.prev_h
         if not step.solution.converged and prev is not None and step.halvings > self.max_halvings:
-            step, jumped = self.jump_past_fold(step, v)
-            if jumped:
-                prev_d = prev_h = None
+            step = self.past_failure(step, v)
+            prev_d = prev_h = None
+        elif step.solution.converged and prev is not None:
+            step, prev_d, prev_h = self.jump_test(step, prev_v, prev, prev_d, prev_h)
         sol = step.solution
-        if sol.converged and prev is not None and step.flag != "jump":
-            prev_d, prev_h = self.jump_test(step, prev_v, prev, v, prev_d, prev_h)
         stopped_by, fails = "", st.fails
         if sol.converged:
             fails = 0
-            step, stopped_by = self.neck_rule(step, prev_v, prev, v)
+            step, stopped_by = self.neck_rule(step, prev_v, prev)
             if not stopped_by:
-                prev_k, prev_v, prev = k, v, sol
+                prev_k, prev_v, prev = k, step.value, sol
         else:
             fails += 1
             if fails >= 3:
                 stopped_by = f"3 consecutive failed steps (last at {self.par} = {v:.6g})"
         self._prev = prev
         nxt = LoopState(next_k=k + 1, prev_k=prev_k, prev_v=prev_v, prev_d=prev_d, prev_h=prev_h,
-                        fails=fails, stopped_by=stopped_by, done=bool(stopped_by) or last)
+                        fails=fails, stopped_by=stopped_by, done=bool(stopped_by) or last,
+                        barriers=self.barriers or None, equal_energy=self.equal_energy)
         return step, nxt
 
-    def jump_past_fold(self, step: Step, v):
+    def past_failure(self, step: Step, v) -> Step:
         """The step could not be completed even in tiny sub-steps: the branch ends (a fold)
-        between the last reachable value and v. (the Step to record, whether it jumped)"""
+        between the last reachable value and v. Traced from there when the tracer applies,
+        else a jump to another branch (the fold only bracketed). The Step to record."""
         reached = step.reached
+        traced = self.traced_step(*reached, v, step)
+        if traced is not None:
+            return traced
         other = self.jump(*reached, v)
         if other is None:
-            return step, False
+            return step
         self.record_fold(reached[0], reached[1], v, other,
-                         note="continuation could not pass this value: the branch "
-                              "ends at a fold; the solver jumped to another branch")
+                         note="continuation could not pass this value: the branch ends at a fold; the "
+                              "solver jumped to another branch (not traced: the fold is only bracketed)")
         return Step(v, self.scene_at(v), replace(other, seconds=step.solution.seconds + other.seconds),
-                    step.substeps + 1, step.halvings, flag="jump"), True
+                    step.substeps + 1, step.halvings, flag="jump")
 
-    def jump_test(self, step: Step, prev_v, prev: Solution, v, prev_d, prev_h):
-        """A change much larger than the last step predicts is bisected for a fold (flagged
-        'jump'). Returns the (change, step size) that predict the next change."""
+    def jump_test(self, step: Step, prev_v, prev: Solution, prev_d, prev_h):
+        """A change much larger than the last step predicts is traced (or, where the tracer does
+        not apply, bisected for a fold; flagged 'jump'). Returns the Step to record and the
+        (change, step size) that predict the next change."""
+        v = step.value
         d = distance(prev, step.solution, self.c0)
         h = (v - prev_v) if v is not None else 0.0
         pred = prev_d * abs(h / prev_h) if prev_d is not None and prev_h else None
         if d > self.jump_threshold and (pred is None or d > 3.0 * pred):
+            # a jump, or a fast change on a smooth branch (a closing neck): trace it
+            traced = self.traced_step(prev_v, prev, v, step)
+            if traced is not None:
+                if "jump" in traced.flag:
+                    return traced, None, None
+                return traced, distance(prev, traced.solution, self.c0), traced.value - prev_v
             fold, lo, slo, hi, shi = self.locate_fold(prev_v, prev, v, step.solution)
             if fold:
-                self.record_fold(lo, slo, hi, shi)
+                self.record_fold(lo, slo, hi, shi, note=(
+                    "the branch followed by continuation ends at a fold between these values; the solver "
+                    "jumped to another branch (not traced: the fold is only bracketed)"))
                 step.flag = "jump"
-        return d, h
+        return step, d, h
 
-    def neck_rule(self, step: Step, prev_v, prev: Optional[Solution], v):
+    def neck_rule(self, step: Step, prev_v, prev: Optional[Solution]):
         """The neck stop (scan.stop_when.neck_radius_below), landed on its threshold:
-        (the Step to record, why the scan stopped or "")."""
-        neck = step.solution.neck_radius()
-        if self.neck_stop is None or neck is None or neck * self.R0 >= self.neck_stop:
+        (the Step to record, why the scan stopped or "").
+
+        A traced step that landed on the stop itself is kept; otherwise the crossing is
+        refined between the last point before this one (the sub-step before it, if the stop
+        came on a sub-step) and this one, never across a jump."""
+        if "stop" in step.flag.split():
+            on = " (on the branch the snapthrough lands on)" if "jump" in step.flag else ""
+            return step, f"neck radius below {self.neck_stop:g} nm at {self.par} = {step.value:.6g}{on}"
+        if not self.past_neck_stop(step.solution):
             return step, ""
-        if prev is not None:   # land on the stop value itself
-            vs, ss = self.refine_neck(prev_v, prev, v, step.solution, self.neck_stop / self.R0)
+        lower = step.reached if step.reached is not None else (prev_v, prev)
+        if lower[1] is not None and "jump" not in step.flag:   # land on the stop value itself
+            vs, ss = self.refine_neck(lower[0], lower[1], step.value, step.solution, self.neck_stop / self.R0)
             step = Step(vs, self.scene_at(vs), replace(ss, seconds=step.solution.seconds + ss.seconds),
-                        flag=(step.flag + " stop").strip())
+                        step.substeps, step.halvings, flag=(step.flag + " stop").strip())
+        else:
+            step.flag = (step.flag + " stop").strip()
         return step, f"neck radius below {self.neck_stop:g} nm at {self.par} = {step.value:.6g}"
+
+    def emit(self, step: Step, state: dict) -> None:
+        """Record a step with what traced steps did on the way (events) and the barriers."""
+        notes, self.trace_notes = self.trace_notes, []
+        if self.writer is not None:
+            self.writer.events.extend(notes)
+            if self.barriers:
+                self.writer.meta["barriers"] = self.barriers
+                self.writer.meta["equal_energy_value"] = self.equal_energy
+        super().emit(step, state)
 
     def restore(self, records: list) -> LoopState:
         """The loop state after the last recorded step, and the steps so far.
@@ -255,6 +424,7 @@ class Continuation(Driver):
         st = LoopState(**records[-1]["state"])
         self._prev = None if st.prev_k is None else self.steps[st.prev_k].solution
         self.stopped_by = st.stopped_by
+        self.barriers, self.equal_energy = list(st.barriers or []), st.equal_energy
         return st
 
     def record_fold(self, lo, slo: Solution, hi, shi: Solution, note: str = ""):

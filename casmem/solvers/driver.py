@@ -27,7 +27,8 @@ class Step:
     substeps: int = 1
     halvings: int = 0
     flag: str = ""
-    reached: Optional[tuple] = None   # (value, solution) last converged on the way, if it failed
+    reached: Optional[tuple] = None   # (value, solution) last converged on the way: of a failed step,
+                                      # or of one ended early on a sub-step past the neck stop
     branch: Optional[str] = None      # None: "stable" when converged (a minimizer)
     meta: dict = field(default_factory=dict)    # what else this method records
 
