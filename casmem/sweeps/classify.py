@@ -1,14 +1,22 @@
 """Classification of a sweep case (the paper's phase diagram, Fig. 5) and the Ves = 1 check.
 
-- closed: the neck stop rule fired, no significant fold on the way;
-- snapthrough: a fold whose jump raises H(0) by at least SIGNIFICANT_JUMP * |C0|;
-- open: the scan reached its last value with neither;
+From the physics: the continuation traces every step that fails or jumps (casmem.solvers.trace),
+so a fold is a located turning point of the equilibrium curve, not a step heuristic.
+
+- snapthrough: two traced folds with a bistable range, an open-branch fold (a maximum of the
+  coat area: the open bud ends) and a closed-branch fold below it (the closed bud begins);
+- closed: the neck stop rule fired with no fold on the way;
+- open: neither, the scan reached its last value;
 - failed: nothing converged, three steps in a row failed, the last value could not be
   reached, or the case raised.
+
+A fold that could not be traced (the fallback: only bracketed by bisection) keeps the older
+test, a jump that raises H(0) by at least SIGNIFICANT_JUMP |C0|, with a warning.
 """
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 import numpy as np
 
@@ -39,15 +47,60 @@ def significant(fold: dict, c0: float) -> bool:
     return math.copysign(1.0, c0) * jump >= SIGNIFICANT_JUMP * abs(c0)
 
 
-def summarize(rows: list[dict], converged: list[bool], folds: list[dict], stopped_by: str, c0: float) -> dict:
-    """Classification and summary from a finished continuation (its summary rows)."""
+def bistable(folds: list[dict]):
+    """(open fold, closed fold) of a traced snapthrough: a maximum of the coat area (the open
+    branch ends) and a minimum below it (the closed branch begins), else None."""
+    tmax = [f for f in folds if f.get("kind") == "traced" and f.get("turn") == "maximum"]
+    tmin = [f for f in folds if f.get("kind") == "traced" and f.get("turn") == "minimum"]
+    for fo in tmax:
+        below = [f for f in tmin if f["value"] < fo["value"]]
+        if below:
+            return fo, max(below, key=lambda f: f["value"])
+    return None
+
+
+def _jump(f: dict):
+    a, b = f.get("tip_curvature_after_per_nm"), f.get("tip_curvature_before_per_nm")
+    return None if a is None or b is None else a - b
+
+
+def summarize(rows: list[dict], converged: list[bool], folds: list[dict], stopped_by: str, c0: float,
+              barriers: Optional[list] = None) -> dict:
+    """Classification and summary from a finished continuation (its summary rows, folds as
+    dicts, the barriers of its traced bistable range)."""
     ok = [r for r, c in zip(rows, converged) if c]
-    folds = [dict(f, tip_curvature_jump_per_nm=f["tip_curvature_after_per_nm"] - f["tip_curvature_before_per_nm"],
-                  significant=significant(f, c0)) for f in folds]
+    pair = bistable(folds)
+    folds = [dict(f, tip_curvature_jump_per_nm=_jump(f),
+                  significant=(pair is not None) if f.get("kind") == "traced" else significant(f, c0))
+             for f in folds]
     n_sig = sum(f["significant"] for f in folds)
     out = {"folds": folds, "stopped_by": stopped_by, "steps": len(rows), "converged_steps": len(ok),
-           "failed_steps": len(rows) - len(ok), "status": "ok", "error": None, "warnings": []}
+           "failed_steps": len(rows) - len(ok), "status": "ok", "error": None, "warnings": [],
+           "bistable": None}
     warn = out["warnings"]
+    if pair is not None:
+        fo, fc = pair
+        bars = [b["barrier_total_kBT"] for b in (barriers or [])]
+        out["bistable"] = {
+            "open_fold_coat_area_nm2": fo["value"], "closed_fold_coat_area_nm2": fc["value"],
+            "range_nm2": fo["value"] - fc["value"],
+            "open_fold_tip_curvature_per_nm": fo["tip_curvature_per_nm"],
+            "closed_fold_tip_curvature_per_nm": fc["tip_curvature_per_nm"],
+            "open_fold_energy_total_kBT": fo.get("energy_total_kBT"),
+            "closed_fold_energy_total_kBT": fc.get("energy_total_kBT"),
+            "landed_at_coat_area_nm2": fo.get("value_first_after_jump"),
+            "landed_tip_curvature_per_nm": fo.get("tip_curvature_after_per_nm"),
+            "barrier_total_max_kBT": max(bars) if bars else None,
+            "barrier_total_min_kBT": min(bars) if bars else None,
+            "barrier_range_nm2": [barriers[0]["value"], barriers[-1]["value"]] if barriers else None,
+            "barriers": list(barriers or []),
+        }
+    untraced = [f for f in folds if f.get("kind") != "traced"]
+    if untraced:
+        warn.append(f"{len(untraced)} fold(s) not traced (only bracketed by bisection; classified by the "
+                    f"H(0) jump test)")
+    if any(f.get("kind") == "traced" for f in folds) and pair is None:
+        warn.append("a traced fold without its partner: no bistable range found")
     if ok:
         last = ok[-1]
         out["final"] = {"coat_area_nm2": _num(last["coat_area_nm2"]), "scan_value": _num(last["scan_value"]),
@@ -68,7 +121,7 @@ def summarize(rows: list[dict], converged: list[bool], folds: list[dict], stoppe
             warn.append(f"{len(negative)} solution(s) with a negative neck radius (the meridian crosses the "
                         f"axis: self-intersecting, unphysical), first at coat area "
                         f"{_num(negative[0]['coat_area_nm2']):.6g} nm^2")
-    ignored = [f for f in folds if not f["significant"]]
+    ignored = [f for f in folds if not f["significant"] and f.get("kind") != "traced"]
     if ignored:
         warn.append(f"{len(ignored)} fold(s) ignored: the H(0) jump is below {SIGNIFICANT_JUMP:g} |C0| "
                     f"(a fast neck closure, not a snapthrough)")
@@ -82,12 +135,24 @@ def summarize(rows: list[dict], converged: list[bool], folds: list[dict], stoppe
     elif stopped_by.startswith("3 consecutive"):
         cls, reason = "failed", (f"{stopped_by}: {rows[-1]['message']}; try more scan.steps, "
                                  "solver.max_halvings or solver.max_iter")
+    elif pair is not None:
+        cls = "snapthrough"
+        fo, fc = pair
+        land = fo.get("value_first_after_jump")
+        reason = (f"traced folds: the open branch ends at {fo['value']:.8g} (H(0) {fo['tip_curvature_per_nm']:.4g} "
+                  f"1/nm), the closed branch begins at {fc['value']:.8g} (H(0) {fc['tip_curvature_per_nm']:.4g} "
+                  f"1/nm): bistable over {fo['value'] - fc['value']:.6g}")
+        if closed and land is not None and land < fo["value"]:
+            reason += (f"; the closed branch reaches the neck stop at {land:.6g}, inside the bistable range: the "
+                       f"snap lands on a bud already past the stop")
+        else:
+            reason += "; then the neck closed" if closed else "; the neck did not close"
     elif n_sig:
         cls = "snapthrough"
         f = next(f for f in folds if f["significant"])
         reason = (f"fold between {f['value_last_on_branch']:.6g} and {f['value_first_after_jump']:.6g}: "
                   f"H(0) {f['tip_curvature_before_per_nm']:.4g} -> {f['tip_curvature_after_per_nm']:.4g} 1/nm"
-                  + ("; then the neck closed" if closed else "; the neck did not close"))
+                  + ("; then the neck closed" if closed else "; the neck did not close") + " (not traced)")
     elif closed:
         cls, reason = "closed", stopped_by
     elif converged[-1]:

@@ -125,8 +125,9 @@ def cusp(out: Path, cfg: dict, recs: list, sub: str):
                              cmap="viridis", vmin=0.0, vmax=vmax, shading="flat")
         for r in rs:
             for f in r.get("folds", []):
-                if f.get("significant"):
-                    ax.plot(f["value_last_on_branch"], r["tension_pN_per_nm"], "w*", ms=9, mec="k", mew=0.5)
+                if f.get("significant"):       # a traced fold's value is the fold itself
+                    v = f["value"] if f.get("kind") == "traced" else f["value_last_on_branch"]
+                    ax.plot(v, r["tension_pN_per_nm"], "w*", ms=9, mec="k", mew=0.5)
             fin = r.get("final") or {}
             if r["classification"] in ("closed", "snapthrough") and fin.get("coat_area_nm2"):
                 ax.plot(fin["coat_area_nm2"], r["tension_pN_per_nm"], "k|", ms=10, mew=1.5)

@@ -65,7 +65,7 @@ def base_record(case: Case) -> dict:
         "neck_stop_nm": c["scan"]["stop_when"]["neck_radius_below"],
         "run_dir": str(Path("cases") / case.name), "config_hash": case.hash,
         "status": "", "classification": "", "reason": "", "error": None, "warnings": [],
-        "folds": [], "final": None, "tip_curvature_path": None, "stopped_by": "",
+        "folds": [], "bistable": None, "final": None, "tip_curvature_path": None, "stopped_by": "",
         "steps": 0, "converged_steps": 0, "failed_steps": 0, "ipopt_seconds": 0.0,
     }
 
@@ -95,7 +95,8 @@ def _solve_case(case: Case) -> dict:
         from ..io.plots import plot_run
         plot_run(case.dir)
     converged = [s.solution.converged for s in cont.steps]
-    out = summarize(writer.rows, converged, [f.as_dict() for f in cont.folds], cont.stopped_by, case.c0)
+    out = summarize(writer.rows, converged, [f.as_dict() for f in cont.folds], cont.stopped_by, case.c0,
+                    cont.barriers)
     out["ipopt_seconds"] = float(sum(s.solution.seconds for s in cont.steps))
     return out
 
@@ -248,6 +249,8 @@ def _line(rec: dict) -> str:
 COLUMNS = ["case", "tension_pN_per_nm", "spontaneous_curvature_per_nm", "vesiculation_number",
            "classification", "status", "folds", "significant_folds", "fold_coat_area_nm2",
            "fold_tip_curvature_before_per_nm", "fold_tip_curvature_after_per_nm",
+           "open_fold_coat_area_nm2", "closed_fold_coat_area_nm2", "bistable_range_nm2",
+           "barrier_total_max_kBT", "barrier_total_min_kBT", "landed_at_coat_area_nm2",
            "final_coat_area_nm2", "final_neck_radius_nm", "final_tip_curvature_per_nm", "final_tip_height_nm",
            "tip_curvature_min_per_nm", "tip_curvature_max_per_nm", "patch_radius_nm", "coat_area_stop_nm2",
            "steps", "failed_steps", "wall_seconds", "ipopt_seconds", "stopped_by", "reason", "error",
@@ -258,10 +261,17 @@ def table_row(rec: dict) -> dict:
     fin = rec.get("final") or {}
     path = rec.get("tip_curvature_path") or {}
     sig = [f for f in rec.get("folds", []) if f.get("significant")]
-    f = sig[0] if sig else {}
+    f = next((g for g in sig if g.get("value_last_on_branch") is not None), {})   # the one with the jump
+    bi = rec.get("bistable") or {}
     row = {k: rec.get(k, "") for k in COLUMNS}
     row.update({
         "folds": len(rec.get("folds", [])), "significant_folds": len(sig),
+        "open_fold_coat_area_nm2": bi.get("open_fold_coat_area_nm2"),
+        "closed_fold_coat_area_nm2": bi.get("closed_fold_coat_area_nm2"),
+        "bistable_range_nm2": bi.get("range_nm2"),
+        "barrier_total_max_kBT": bi.get("barrier_total_max_kBT"),
+        "barrier_total_min_kBT": bi.get("barrier_total_min_kBT"),
+        "landed_at_coat_area_nm2": bi.get("landed_at_coat_area_nm2"),
         "fold_coat_area_nm2": f.get("value_last_on_branch", ""),
         "fold_tip_curvature_before_per_nm": f.get("tip_curvature_before_per_nm", ""),
         "fold_tip_curvature_after_per_nm": f.get("tip_curvature_after_per_nm", ""),
@@ -302,9 +312,11 @@ def write_provenance(out: Path, cfg: dict, recs: list, invocation: dict) -> None
         "grid": {"tension_pN_per_nm": t.tolist(), "spontaneous_curvature_per_nm": c.tolist()},
         "cases": len(t) * len(c), "finished_cases": len(recs), "counts": counts(recs),
         "classification": {
-            "closed": "the neck stop rule fired with no significant fold on the way",
-            "snapthrough": f"a fold whose jump raised H(0) by >= {SIGNIFICANT_JUMP:g} |C0|",
-            "open": "the scan reached its last value without a neck closure or a significant fold",
+            "closed": "the neck stop rule fired with no fold on the way",
+            "snapthrough": ("two traced folds with a bistable range: an open-branch fold (maximum of the coat "
+                            "area) and a closed-branch fold below it; for an untraced fold (fallback) a jump "
+                            f"that raised H(0) by >= {SIGNIFICANT_JUMP:g} |C0|"),
+            "open": "the scan reached its last value without a neck closure or a fold",
             "failed": "nothing converged, 3 failed steps in a row, the last value unreachable, or an exception",
             "significant_jump_fraction_of_C0": SIGNIFICANT_JUMP},
         "scaling": ("coat areas x (C_ref/C0)^2, patch radius x C_ref/C0, C_ref = coat.spontaneous_curvature; "

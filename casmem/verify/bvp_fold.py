@@ -59,7 +59,7 @@ from ..model import energy
 from ..model.physics import Dimensionless, KBT_PN_NM, alpha_to_area
 
 __all__ = ["AreaResult", "EdgeMap", "solve_area_for_tip_curvature", "guess_from_result",
-           "walk_tip_curvature", "narrow_bracket", "locate_fold", "FoldSolveError", "energies_kBT"]
+           "walk_tip_curvature", "narrow_bracket", "locate_fold", "fold_near", "FoldSolveError", "energies_kBT"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -535,3 +535,33 @@ def locate_fold(dim: Dimensionless, guess, h0_lo: float, h0_hi: float, kind: str
         "failures": failures, "seconds": time.perf_counter() - t0, "result": r,
         "points": sorted(bank.pts.values(), key=lambda p: p.h0),
     }
+
+
+def fold_near(scene, sol, kind: str, h0: Optional[float] = None, tol: float = 1e-9,
+              step: Optional[float] = None, nstep: int = 2, walk_tol: float = 1e-8,
+              edge: str = "natural") -> dict:
+    """The shape-equation fold (`locate_fold`) nearest an NLP solution `sol` of `scene` (a
+    casmem Scene, e.g. a traced point next to the fold): H(0) walked both ways from the
+    solution's with the coat area unknown, the bracket of the extremum narrowed, then Brent.
+
+    kind: "maximum" (open fold) or "minimum" (closed fold). h0: where the walk is centred
+    (H(0) R0; default the solution's, better an estimate of the fold's). step: the walk step in h0
+    (default 0.0125 C0 R0 for the open fold, 0.0025 C0 R0 for the closed one, where H(0) itself
+    turns back soon past the fold, so the walk goes up by half a step only there).
+    """
+    import warnings
+    from .bvp import guess_from_solution
+    dim = scene.dimensionless()
+    g = guess_from_solution(sol)
+    g["alpha0"] = dim.alpha0
+    step = step or (0.0125 if kind == "maximum" else 0.0025) * dim.c0
+    h_c = sol.tip_curvature if h0 is None else h0
+    ups = step * np.arange(0, nstep + 1) if kind == "maximum" else np.array([0.0, 0.5 * step])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        up = walk_tip_curvature(dim, g, h_c + ups, edge=edge, tol=walk_tol)
+        dn = walk_tip_curvature(dim, g, h_c - step * np.arange(0, nstep + 1), edge=edge, tol=walk_tol)
+        pts = {p.h0: p for p in up + dn}
+        pts = [pts[h] for h in sorted(pts)]
+        lo, hi, near = narrow_bracket(dim, pts, kind, width=0.25 * step, edge=edge, tol=walk_tol)
+        return locate_fold(dim, near[0], lo, hi, kind=kind, edge=edge, tol=tol, seeds=near, kbt=scene.kbt)
