@@ -22,6 +22,20 @@ import numpy as np
 from .driver import Driver, Step
 from .scene_solver import SceneSolver
 from .trace import NECK_TOL_NM
+from ..model.scene import Scene
+
+# Landing check near closure (issue 13). A step that narrows the neck by more than
+# COARSE_NECK_RATIO to below LANDING_NECK_NM (where the checks already call the bud "pinching
+# off") can land on a discrete minimum that depends on the path: on the low-tension scene at
+# 30,117 nm^2, 3, 4 and 6 coarse steps end at necks 1.075, 1.635 and 1.167 nm (E 15.263,
+# 16.089, 14.986 kBT), all strict minima of the 120-interval NLP (KKT inertia), but only the
+# last (the one continued finely, also the lowest) is mesh converged (1.1670 nm on 240 to 960
+# intervals; the others move or fail on 240). Such a step is compared with the same step
+# taken in LANDING_SUBSTEPS sub-steps, the lower energy kept, and the result re-solved on
+# twice the intervals; a difference is flagged on the row.
+LANDING_NECK_NM = 2.0
+COARSE_NECK_RATIO = 2.0
+LANDING_SUBSTEPS = 8
 from ..model import energy
 from ..model.scene import scan_values
 from ..result import Fold
@@ -175,6 +189,11 @@ class Continuation(Driver):
         """
         if not self.can_trace():
             return None
+        neck0 = sol0.neck_radius()
+        if neck0 is not None and neck0 * self.R0 < LANDING_NECK_NM:
+            self.trace_notes.append(f"not traced from {self.par} = {v0:.8g}: the neck ({neck0 * self.R0:.3g} nm) is "
+                                    f"pinching off")
+            return None
         from .trace import Tracer
         hist = []
         for s_ in self.steps:            # the current branch's earlier solutions (barriers)
@@ -232,6 +251,27 @@ class Continuation(Driver):
             energy_total_after_kBT=float(energy.to_kBT(land.energies["total"], dim, self.scene.kbt)),
             note="traced: the branch followed ends at this fold (root of the stiffness); the membrane "
                  "snaps to the branch landed on"))
+
+    def persists(self, lo, sol_lo: Solution, hi, sol_hi: Solution, max_bisect: int = 8) -> bool:
+        """Does the change from sol_lo to sol_hi persist under bisection (the solver landed on
+        another branch, or the branch changes faster than a square root: a fold or a closing
+        neck), rather than shrink with the step (a smooth branch, e.g. a coarse first step)?
+        The cheap test before a traced step: a smooth change is told in two or three solves.
+        An unsolvable midpoint counts as persisting (the trace will tell)."""
+        d0 = distance(sol_lo, sol_hi, self.c0)
+        for _ in range(max_bisect):
+            mid = 0.5 * (lo + hi)
+            s = self.solve_at(mid, sol_lo)
+            if not s.converged:
+                return True
+            if distance(sol_lo, s, self.c0) < 0.5 * d0:
+                lo, sol_lo = mid, s
+            else:
+                hi, sol_hi = mid, s
+            d = distance(sol_lo, sol_hi, self.c0)
+            if d <= 0.3 * d0:
+                return False
+        return distance(sol_lo, sol_hi, self.c0) > 0.5 * d0
 
     def locate_fold(self, lo, sol_lo: Solution, hi, sol_hi: Solution, max_bisect: int = 16):
         """Bisect [lo, hi]; return (is_fold, lo, sol_lo, hi, sol_hi)."""
@@ -326,6 +366,8 @@ class Continuation(Driver):
             prev_d = prev_h = None
         elif step.solution.converged and prev is not None:
             step, prev_d, prev_h = self.jump_test(step, prev_v, prev, prev_d, prev_h)
+        if step.solution.converged and prev is not None:
+            step = self.landing_check(step, prev_v, prev)
         sol = step.solution
         stopped_by, fails = "", st.fails
         if sol.converged:
@@ -342,6 +384,69 @@ class Continuation(Driver):
                         fails=fails, stopped_by=stopped_by, done=bool(stopped_by) or last,
                         barriers=self.barriers or None, equal_energy=self.equal_energy)
         return step, nxt
+
+    def landing_check(self, step: Step, prev_v, prev: Solution) -> Step:
+        """A step onto a nearly closed neck (below LANDING_NECK_NM): is it an equilibrium of the
+        model, and the lowest one the path can reach?
+
+        The solution is re-solved on twice the intervals (warm-started from it): if the neck
+        moves by more than 1% or the refined solve fails, it is a discrete minimum the model
+        does not support (flag 'unresolved', e.g. a coat at the closed-bud area 4 pi / C0^2).
+        A coarse step (the neck narrowed by more than COARSE_NECK_RATIO) is also taken in
+        LANDING_SUBSTEPS sub-steps from the last point; if that lands on another minimum, the
+        row keeps the mesh-converged one, else the lower in energy (flag 'landing'; the message
+        gives both)."""
+        sol, v = step.solution, step.value
+        neck, neck0 = sol.neck_radius(), prev.neck_radius()
+        if v is None or prev_v is None or "stop" in step.flag.split() or neck is None \
+                or neck * self.R0 >= LANDING_NECK_NM:
+            return step
+        dim = self.scene.dimensionless()
+        E = lambda s_: float(energy.to_kBT(s_.energies["total"], dim, self.scene.kbt))
+        secs = 0.0
+        cands = [("this step", sol)]
+        if neck0 is None or neck0 > COARSE_NECK_RATIO * neck:
+            cur_v, cur = prev_v, prev
+            for t in np.linspace(prev_v, v, LANDING_SUBSTEPS + 1)[1:]:
+                st = self.advance(cur_v, cur, float(t), neck_rule=False)
+                secs += st.solution.seconds
+                if not st.solution.converged:
+                    break
+                cur_v, cur = float(t), st.solution
+            if cur_v == v and (abs(cur.neck_radius() - neck) * self.R0 > 1e-3
+                               or abs(E(cur) - E(sol)) > 1e-6 * abs(E(sol))):
+                cands.append((f"{LANDING_SUBSTEPS} sub-steps", cur))
+        cfg = dict(self.scene_at(v).cfg)
+        n2 = 2 * self.scene.get("mesh.intervals")
+        cfg["mesh"] = dict(cfg["mesh"], intervals=n2)
+        fine_sc, rows = Scene(cfg), []
+        for name, c in cands:
+            self.check_interrupt()
+            ref = SceneSolver(fine_sc).solve(fine_sc, c)
+            secs += ref.seconds
+            n_ref = ref.neck_radius() if ref.converged else None
+            ok = n_ref is not None and abs(n_ref - c.neck_radius()) <= 1e-2 * c.neck_radius()
+            on2 = f"{n_ref * self.R0:.4g} nm" if n_ref is not None else "no solution"
+            rows.append((not ok, E(c), name, c, on2))
+        rows.sort(key=lambda r: (r[0], r[1]))
+        bad, _, name, keep, on2 = rows[0]
+        notes, flags = [], []
+        if len(rows) > 1:
+            flags.append("landing")
+            notes.append("two minima: " + "; ".join(
+                f"{n_} neck {c_.neck_radius() * self.R0:.4g} nm, E {e_:.6g} kBT (on {n2} intervals: {o_})"
+                for _, e_, n_, c_, o_ in sorted(rows, key=lambda r: r[2] != "this step"))
+                + f"; kept {name} (" + ("mesh converged" if not bad and rows[1][0] else "lower energy") + ")")
+        if bad:
+            flags.append("unresolved")
+            notes.append(f"not mesh converged: on {n2} intervals the neck is {on2} (here "
+                         f"{keep.neck_radius() * self.R0:.4g} nm): a discrete minimum the model does not support")
+        keep = replace(keep, seconds=sol.seconds + secs)
+        if not notes:
+            return replace(step, solution=keep)
+        msg = "; ".join(notes)
+        return replace(step, solution=replace(keep, message=f"{keep.message}; {msg}" if keep.message else msg),
+                       flag=" ".join([step.flag] + flags).strip())
 
     def past_failure(self, step: Step, v) -> Step:
         """The step could not be completed even in tiny sub-steps: the branch ends (a fold)
@@ -369,8 +474,10 @@ class Continuation(Driver):
         h = (v - prev_v) if v is not None else 0.0
         pred = prev_d * abs(h / prev_h) if prev_d is not None and prev_h else None
         if d > self.jump_threshold and (pred is None or d > 3.0 * pred):
-            # a jump, or a fast change on a smooth branch (a closing neck): trace it
-            traced = self.traced_step(prev_v, prev, v, step)
+            # a jump, or a fast change on a smooth branch (a closing neck, a coarse first step):
+            # if the change persists under bisection, trace it
+            traced = self.traced_step(prev_v, prev, v, step) if self.can_trace() and self.persists(
+                prev_v, prev, v, step.solution) else None
             if traced is not None:
                 if "jump" in traced.flag:
                     return traced, None, None

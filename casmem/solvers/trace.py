@@ -375,6 +375,12 @@ class Tracer(Driver):
             p0 = self.first_point()
             if p0 is None:
                 return
+            if p0.stiffness > 0 and math.isfinite(p0.dF_dv) and p0.dF_dv != 0:
+                # along F(v, Z) = 0, dv/dZ = k / (dF/dv): step Z the way that moves v toward
+                # scan.stop. On the open branch of coat growth that is a deeper coat (dF/dv < 0),
+                # but near a closing neck the coat rises as it grows (issue 13's 4-step scan:
+                # the local trace from 26,833 nm^2 walked back to 13,894)
+                self.direction = math.copysign(1.0, p0.dF_dv) * self.forward
             self.emit_point(p0)
         elif state.get("done"):
             return
