@@ -144,13 +144,16 @@ def test_newton_scan_equals_ipopt_to_its_tolerance():
 
 
 def test_fold_is_still_detected():
-    """0.02 pN/nm: the open branch ends at the fold near 20,084 nm^2 (traced: 20,084.2379)."""
-    drv = scan("newton", tension=0.02, start=19500.0, stop=20500.0, steps=6)
-    assert any(s.flag == "jump" for s in drv.steps)
-    assert len(drv.folds) == 1
-    f = drv.folds[0]
-    assert f.value_last_on_branch < 20084.3 and f.value_first_after_jump > 20084.1, f
-    assert f.value_first_after_jump - f.value_last_on_branch < 5.0
+    """0.02 pN/nm: the open branch ends at the fold near 20,084 nm^2; the jump is traced through
+    both folds, and the Newton path finds the folds IPOPT's path finds."""
+    fast, ref = (scan(m, tension=0.02, start=19500.0, stop=20500.0, steps=6) for m in ("newton", "ipopt"))
+    for drv in (fast, ref):
+        assert any(s.flag == "jump" for s in drv.steps)
+        assert [f.turn for f in drv.folds] == ["maximum", "minimum"]
+        assert 20080 < drv.folds[0].value < 20090 and drv.folds[1].value < drv.folds[0].value
+    for a, b in zip(fast.folds, ref.folds):
+        assert abs(a.value / b.value - 1) < 1e-8
+        assert abs(a.tip_curvature_per_nm / b.tip_curvature_per_nm - 1) < 1e-7
 
 
 def test_newton_solutions_are_minimizers():
