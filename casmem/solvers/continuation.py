@@ -401,6 +401,8 @@ class Continuation(Driver):
         if v is None or prev_v is None or "stop" in step.flag.split() or neck is None \
                 or neck * self.R0 >= LANDING_NECK_NM:
             return step
+        if self.past_neck_stop(sol) and "jump" not in step.flag:
+            return step                     # the neck stop replaces it by its crossing
         dim = self.scene.dimensionless()
         E = lambda s_: float(energy.to_kBT(s_.energies["total"], dim, self.scene.kbt))
         secs = 0.0
@@ -419,6 +421,8 @@ class Continuation(Driver):
         cfg = dict(self.scene_at(v).cfg)
         n2 = 2 * self.scene.get("mesh.intervals")
         cfg["mesh"] = dict(cfg["mesh"], intervals=n2)
+        # a minimum the refined model does not have takes IPOPT its whole budget to refuse
+        cfg["solver"] = dict(cfg["solver"], max_iter=min(cfg["solver"]["max_iter"], 200))
         fine_sc, rows = Scene(cfg), []
         for name, c in cands:
             self.check_interrupt()
@@ -453,6 +457,13 @@ class Continuation(Driver):
         between the last reachable value and v. Traced from there when the tracer applies,
         else a jump to another branch (the fold only bracketed). The Step to record."""
         reached = step.reached
+        neck = reached[1].neck_radius() if reached[1] is not None else None
+        if neck is not None and neck * self.R0 < 2 * LANDING_NECK_NM:
+            # the neck closing: past closure the model (no self-contact) has no equilibrium
+            msg = (f"{step.solution.message}; the neck was {neck * self.R0:.3g} nm at {self.par} = "
+                   f"{reached[0]:.8g} and closing: past closure the model (no self-contact) has no "
+                   f"equilibrium (not a fold); stop the scan with scan.stop_when.neck_radius_below")
+            return replace(step, solution=replace(step.solution, message=msg), flag=(step.flag + " closing").strip())
         traced = self.traced_step(*reached, v, step)
         if traced is not None:
             return traced
@@ -474,6 +485,16 @@ class Continuation(Driver):
         h = (v - prev_v) if v is not None else 0.0
         pred = prev_d * abs(h / prev_h) if prev_d is not None and prev_h else None
         if d > self.jump_threshold and (pred is None or d > 3.0 * pred):
+            neck = step.solution.neck_radius()
+            if neck is not None and neck * self.R0 < LANDING_NECK_NM:
+                # the neck closing (no self-contact: past closure the model has no equilibrium),
+                # not a fold: tracing it found no turn and cost ~30 s on the low-tension scene
+                self.trace_notes.append(
+                    f"the neck closes between {self.par} = {prev_v:.8g} and {v:.8g} (neck "
+                    + (f"{prev.neck_radius() * self.R0:.3g} nm -> " if prev.neck_radius() is not None else "")
+                    + f"{neck * self.R0:.3g} nm): not a fold")
+                step.flag = (step.flag + " closing").strip()
+                return step, d, h
             # a jump, or a fast change on a smooth branch (a closing neck, a coarse first step):
             # if the change persists under bisection, trace it
             traced = self.traced_step(prev_v, prev, v, step) if self.can_trace() and self.persists(
