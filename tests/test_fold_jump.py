@@ -52,6 +52,22 @@ def test_plain_continuation_lands_past_the_fold_and_matches_the_shape_equations(
     assert not any(s.flag == "jump" for s in c.steps[:-1]) and all(s.solution.converged for s in c.steps)
 
 
+# Near the cusp (C0 0.02 1/nm, lambda0 0.0125 pN/nm, Ves 1.600; the cusp is at Ves 1.6122) the
+# bistable range is 12.5 nm^2 wide and the jump small: a bisection of it shrinks below the fold
+# test's 0.3 d0, so it was classified closed. Truth: fold_near from the trace's points next to
+# each fold (solve_bvp, tol 1e-9; recompute with the recipe of test_bvp_truth_of_the_case).
+NEAR_CUSP, BVP_NEAR_CUSP = (0.0125, 0.02), {"maximum": 19026.50286535, "minimum": 19013.99630781}
+
+
+def test_plain_continuation_finds_the_small_snapthrough_near_the_cusp():
+    c = Continuation(case(*NEAR_CUSP), progress=False).run()
+    f = by_turn(c.folds)
+    assert set(f) == {"maximum", "minimum"}
+    for turn, truth in BVP_NEAR_CUSP.items():
+        assert abs(f[turn].value / truth - 1) < 1e-7
+    assert c.stopped_by.startswith("neck radius below 5 nm")
+
+
 @pytest.mark.slow
 def test_trace_passes_both_folds_to_the_neck_stop():
     tr = Tracer(case(LAM, C0, **{"scan.method": "trace"}), progress=False).run()

@@ -495,10 +495,12 @@ class Continuation(Driver):
                     + f"{neck * self.R0:.3g} nm): not a fold")
                 step.flag = (step.flag + " closing").strip()
                 return step, d, h
-            # a jump, or a fast change on a smooth branch (a closing neck, a coarse first step):
-            # if the change persists under bisection, trace it
-            traced = self.traced_step(prev_v, prev, v, step) if self.can_trace() and self.persists(
-                prev_v, prev, v, step.solution) else None
+            # a jump, or a fast change on a smooth branch: trace it (the stiffness's sign tells a
+            # fold). A first step (nothing predicts it) is traced only if the change persists
+            # under bisection. Near the cusp the jump is small and a bisection of it shrinks
+            # below 0.3 d0 (C0 0.02 1/nm, Ves 1.6: a ~10 nm^2 bistable range was missed)
+            traced = self.traced_step(prev_v, prev, v, step) if self.can_trace() and (
+                pred is not None or self.persists(prev_v, prev, v, step.solution)) else None
             if traced is not None:
                 if "jump" in traced.flag:
                     return traced, None, None
