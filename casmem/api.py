@@ -40,7 +40,8 @@ def output_dir(cfg: dict, out=None) -> Path:
 def solve(config, set: Optional[dict] = None) -> Equilibrium:
     """One equilibrium: at the scan's first value if the config scans, else at its values."""
     from .solvers.scene_solver import SceneSolver
-    sc = scene(config, set)
+    from .solvers.accuracy import fit_mesh
+    sc, _ = fit_mesh(scene(config, set))       # solver.accuracy: the mesh that meets it here
     par = sc.get("scan.parameter")
     value = None
     if par is not None:
@@ -72,12 +73,16 @@ def scan(config, set: Optional[dict] = None, out=None, *, resume: bool = False, 
 
 def _scan(sc, out, resume, progress, pool, notice) -> Run:
     from .solvers import driver_class
+    from .solvers.accuracy import fit_mesh
+    sc, fitted = fit_mesh(sc)                 # solver.accuracy: the mesh that meets it here
+    if fitted and notice is not None:
+        notice(f"note: {fitted}")
     writer = None
     if out is not None:
         from .io.rundir import RunWriter
         out = output_dir(sc.cfg, None if out is True else out)
         writer = RunWriter(out, sc, sc.structure(), resume=resume)
-        writer.meta["notes"] = sc.notes()
+        writer.meta["notes"] = sc.notes() + ([fitted] if fitted else [])
         if writer.notice and notice is not None:
             notice(writer.notice)
         if writer.already_finished:
@@ -107,6 +112,10 @@ def _scan(sc, out, resume, progress, pool, notice) -> Run:
 
 def _finish_writing(writer, drv, status, out, pool) -> None:
     """The final run.json (and the plots, unless nothing converged)."""
+    from .solvers.accuracy import accuracy_note
+    missed = accuracy_note(drv.scene, writer.rows)
+    if missed:
+        writer.events.append(missed)
     if drv.stopped_by:
         writer.events.append(f"stopped: {drv.stopped_by}")
     writer.flush(final=True, status="interrupted" if status == "interrupted" else "finished")
@@ -127,8 +136,10 @@ def _run(sc, drv, writer, out, status, wall, plots, failure="") -> Run:
     eqs = [Equilibrium.from_solution(st.scene, st.solution, k, st.value, st.flag, st.branch)
            for k, st in enumerate(steps)]
     n_ok = sum(e.success for e in eqs)
+    from .solvers.accuracy import accuracy_note
+    missed = accuracy_note(sc, rows)
     message = (f"{n_ok}/{len(eqs)} solutions converged" + (f"; stopped: {drv.stopped_by}" if drv.stopped_by else "")
-               + (f"; {failure}" if failure else ""))
+               + (f"; {failure}" if failure else "") + (f"; {missed}" if missed else ""))
     from .result import SUCCESS
     return Run(success=SUCCESS[status], status=status, message=message, rows=rows, equilibria=eqs,
                folds=list(drv.folds), stopped_by=drv.stopped_by, config=sc.cfg, out=out, wall_seconds=wall,

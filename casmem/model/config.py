@@ -75,7 +75,7 @@ SCHEMA: dict[str, Key] = {
     "mesh.edge_cluster": Key(float, 12.0, 0.0, 1000.0, doc="node clustering at the coat edge (0: none)"),
     "mesh.adapt": Key(bool, True, doc="place nodes in the arc length of the previous solution (resolves closing necks)"),
     "mesh.remesh_drift": Key(float, 0.15, 0.0, None, doc="keep the mesh from step to step (its nodes moving with the coat edge) until it drifts this far from equidistributing the mesh monitor on the last solution, then re-place the nodes (with mesh.adapt); 0: re-place them every step"),
-    "solver.accuracy": Key(float, None, 1e-10, 1e-2, nullable=True, doc="target relative error of H(0): chooses mesh.intervals and mesh.degree, the cheapest mesh whose measured worst H(0) error is this (casmem.transcription.mesh.CONVERGENCE; every row's h0_error_estimate says what was reached); null: the mesh as set"),
+    "solver.accuracy": Key(float, None, 1e-10, 1e-2, nullable=True, doc="target relative error of H(0): chooses mesh.intervals and mesh.degree, the cheapest mesh whose measured worst H(0) error is this (casmem.transcription.mesh.CONVERGENCE), then refines the intervals until the first step's a-posteriori estimate meets it (every row's h0_error_estimate says what was reached); null: the mesh as set"),
     "solver.method": Key(str, "newton", choices=("newton", "ipopt"), doc="warm steps: newton (a Newton-KKT corrector with a tangent predictor on the banded condensed NLP; IPOPT takes the first solve and any step it cannot), or ipopt for every solve"),
     "solver.tol": Key(float, 1e-10, 0.0, 1e-3, open_lo=True, doc="IPOPT tol"),
     "solver.error_every": Key(int, 10, 0, 100000, doc="the a-posteriori error estimate of H(0) in summary.csv (h0_error_estimate: the step re-solved on the mesh with every interval halved) is computed at most this many steps apart (more often while it changes fast; the rows between carry the last one); 0: no estimate"),
@@ -229,17 +229,20 @@ def resolve(raw: Optional[dict], overrides: Optional[dict] = None) -> dict:
 
 
 def _accuracy_mesh(c: dict, given: set) -> None:
-    """solver.accuracy sets mesh.intervals and mesh.degree (an explicit different mesh is an
-    error; the same one, as in a resolved config read back, is not)."""
+    """solver.accuracy sets mesh.intervals and mesh.degree. An explicit different degree, or
+    fewer intervals, is an error; more intervals are kept (the mesh casmem.solvers.accuracy.fit_mesh
+    refined for the scene, as in a resolved config read back)."""
     if c["solver.accuracy"] is None:
         return
     from ..transcription.mesh import mesh_for_accuracy
     n, d = mesh_for_accuracy(c["solver.accuracy"])
     for key, v in (("mesh.intervals", n), ("mesh.degree", d)):
-        if key in given and c[key] != v:
+        if key in given and c[key] != v and not (key == "mesh.intervals" and c[key] > v):
             raise ConfigError(f"{key}: {c[key]} is set, and so is solver.accuracy {c['solver.accuracy']:g}, "
-                              f"which chooses {key} {v}; set one or the other")
-        c[key] = v
+                              f"which chooses {key} {v}" + (" or more" if key == "mesh.intervals" else "")
+                              + "; set one or the other")
+        if key not in given or c[key] < v:
+            c[key] = v
 
 
 def _check_given(c: dict, given: set) -> None:

@@ -84,3 +84,63 @@ def h0_error_estimate(sol: Solution, ipopt_options: Optional[dict] = None) -> fl
     if h2 is None or h2 == 0.0:
         return float("nan")
     return abs(sol.tip_curvature / h2 - 1.0)
+
+
+# --- solver.accuracy: the table's mesh, refined for the scene ----------------------------
+MAX_INTERVALS = 960
+FIT_ROUNDS = 4
+# the error grows along a scan (a 0.2 pN/nm, 1,600 nm patch: 1.5x from 10,000 to 20,000 nm^2 of
+# coat), so the first step is refined when above half the target, to a quarter of it
+FIT_MARGIN, FIT_AIM = 0.5, 0.25
+
+
+def fit_mesh(scene):
+    """(scene, note): with solver.accuracy set, the scene on the mesh that meets it at the
+    scan's first value. The mesh the convergence table chooses (measured on five scenes of the
+    paper's base range) can miss the target on others (a 1 pN/nm, 1,600 nm patch: 2e-5 at a
+    1e-6 target), so the first step is solved and estimated (h0_error_estimate) and, while the
+    estimate is above FIT_MARGIN x target, the intervals are scaled by
+    (est / (FIT_AIM x target))^(1/degree) x 1.25 (up to FIT_ROUNDS times, at most MAX_INTERVALS). The rest of the scan keeps that mesh; its
+    rows carry their own estimates (the run's message says if any exceeds the target).
+    Deterministic, so a resumed run fits the same mesh. note is None when nothing changed."""
+    import math
+    from ..model.scene import Scene
+    from .scene_solver import SceneSolver
+    acc = scene.get("solver.accuracy")
+    if acc is None:
+        return scene, None
+    par = scene.get("scan.parameter")
+    at = lambda sc: sc if par is None else sc.with_value(par, float(sc.get("scan.start")))
+    n0 = n = scene.get("mesh.intervals")
+    d = scene.get("mesh.degree")
+    warm, est = None, float("nan")
+    for _ in range(FIT_ROUNDS + 1):
+        sc = at(scene)
+        sol = SceneSolver(sc).solve(sc, warm)
+        if not sol.converged:
+            break                   # the scan itself will say why; no estimate to fit to
+        est = h0_error_estimate(sol, scene.ipopt_options())
+        if not math.isfinite(est) or est <= FIT_MARGIN * acc or n >= MAX_INTERVALS:
+            break
+        n = min(MAX_INTERVALS, 4 * math.ceil(n * 1.25 * (est / (FIT_AIM * acc)) ** (1.0 / d) / 4))
+        cfg = dict(scene.cfg, mesh=dict(scene.cfg["mesh"], intervals=n))
+        scene, warm = Scene(cfg), sol
+    if n == n0:
+        return scene, None
+    met = "meets" if math.isfinite(est) and est <= FIT_MARGIN * acc else "does not meet"
+    return scene, (f"solver.accuracy {acc:g}: the table's {n0} x {d} mesh was refined to {n} x {d} for this scene "
+                   f"(estimated H(0) error at the first step {est:.2g}: {met} half the target)")
+
+
+def accuracy_note(scene, rows) -> "str | None":
+    """A note when solver.accuracy is set and some row's estimate exceeds it."""
+    acc = scene.get("solver.accuracy")
+    if acc is None:
+        return None
+    over = [(float(r["h0_error_estimate"]), r.get("scan_value")) for r in rows
+            if r.get("h0_error_estimate") not in (None, "") and float(r["h0_error_estimate"]) > acc]
+    if not over:
+        return None
+    worst = max(over, key=lambda t: t[0])
+    return (f"solver.accuracy {acc:g} not met on {len(over)} of {len(rows)} rows (largest estimate "
+            f"{worst[0]:.2g} at {worst[1]}); set mesh.intervals higher for this scan")
