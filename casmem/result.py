@@ -6,7 +6,9 @@ results are immutable and in physical units:
 
 - `Equilibrium`: one equilibrium shape (casmem.solve, and each step of casmem.scan);
 - `Fold`: a turning point of an equilibrium branch;
-- `Run`: a whole scan (casmem.scan, `casmem run`).
+- `Run`: a whole scan (casmem.scan, `casmem run`);
+- `FoldCurve`: the curve of folds in (lambda0, coat area) at fixed C0 and its `Cusp`
+  (casmem.fold_curve).
 
 Energies follow the paper's convention W = k (H - C)^2 with k twice the usual kappa, in kBT.
 """
@@ -21,7 +23,8 @@ import numpy as np
 # status words -> success
 SUCCESS = {"ok": True, "acceptable": True, "failed": False,                  # one solve
            "finished": True, "stopped": True, "interrupted": False, "no solution": False,   # a run
-           "write failed": False}
+           "write failed": False,
+           "partial": False}                                                 # a fold curve
 
 
 @dataclass(frozen=True)
@@ -162,3 +165,80 @@ class Run:
     def converged(self) -> int:
         """How many steps converged."""
         return sum(e.success for e in self.equilibria)
+
+
+@dataclass(frozen=True)
+class FoldCurvePoint:
+    """A fold of the free problem on the fold curve. side "closed": a minimum of the coat area
+    (the closed branch begins), "open": a maximum (the open branch ends)."""
+    side: str
+    tension_pN_per_nm: float
+    vesiculation_number: float
+    coat_area_nm2: float
+    tip_curvature_per_nm: float
+    held: str                                    # the displacement held there
+    held_displacement_nm: float
+    stiffness: float                             # d^2E*/dZ^2 (dimensionless), ~0 on the curve
+    solves: int
+    solution: object = field(default=None, repr=False, compare=False)
+
+    def as_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "solution"}
+
+
+@dataclass(frozen=True)
+class Cusp:
+    """Where the open-fold and closed-fold branches meet: the minimum of lambda0 along the fold
+    curve (interpolated; `probes` fold points corrected onto the curve near it)."""
+    tension_pN_per_nm: float
+    vesiculation_number: float
+    coat_area_nm2: float
+    tip_curvature_per_nm: float
+    held_displacement_nm: float
+    probes: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class FoldCurve:
+    """The fold curve of a coat-area scene at fixed C0 (casmem.fold_curve).
+
+    status: ok (cusp and open boundary found), partial (one of them), failed. The bistable
+    range of the scene's coat scan is lambda0 between the cusp's tension and
+    `open_boundary_tension_pN_per_nm`, where the open fold reaches the scan's last coat area
+    (`open_boundary_coat_area_nm2`); past it the coat never reaches the fold (open).
+    `points`: the curve, closed-fold side from the start tension down to the cusp, then the
+    open-fold side up to the open boundary; `traced_folds`: the two folds of the trace at the
+    start tension that seeded it.
+    """
+    success: bool
+    status: str
+    message: str
+    spontaneous_curvature_per_nm: float
+    intervals: int
+    start_tension_pN_per_nm: float
+    cusp: Optional[Cusp]
+    open_boundary_tension_pN_per_nm: Optional[float]
+    open_boundary_vesiculation_number: Optional[float]
+    open_boundary_coat_area_nm2: Optional[float]
+    points: tuple = field(repr=False)
+    traced_folds: tuple = field(repr=False)
+    solves: int = 0
+    seconds: float = 0.0
+    stats: dict = field(default_factory=dict, repr=False)
+    config: dict = field(default_factory=dict, repr=False)
+
+    def side(self, name: str) -> list:
+        """The points of one side ("closed" or "open"), in curve order."""
+        return [p for p in self.points if p.side == name]
+
+    def as_dict(self) -> dict:
+        """JSON-able (without the solutions)."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)
+             if f.name not in ("points", "traced_folds", "cusp", "config")}
+        d["cusp"] = None if self.cusp is None else self.cusp.as_dict()
+        d["points"] = [p.as_dict() for p in self.points]
+        d["traced_folds"] = [f.as_dict() for f in self.traced_folds]
+        return d

@@ -596,3 +596,49 @@ def fold_near(scene, sol, kind: str, h0: Optional[float] = None, tol: float = 1e
         pts = [pts[h] for h in sorted(pts)]
         lo, hi, near = narrow_bracket(dim, pts, kind, width=0.25 * step, edge=edge, tol=walk_tol)
         return locate_fold(dim, near[0], lo, hi, kind=kind, edge=edge, tol=tol, seeds=near, kbt=scene.kbt)
+
+
+def check_fold_curve(curve, fractions: Sequence[float] = (0.35, 0.75), tol: float = 1e-9) -> list:
+    """Points of a fold curve (casmem.result.FoldCurve) against the shape-equation fold locator
+    (`fold_near`), `len(fractions)` per side: the curve's points nearest the tensions
+    lambda_c + f (lambda_top - lambda_c), lambda_top the side's highest tension (at most the
+    start tension). Near the cusp the two folds of one tension are close in H(0), so the walk
+    step is at most 1/8 of their gap. Returns one dict per point (rel = NLP area / BVP area - 1;
+    error: why the BVP failed). Never raises."""
+    from ..model.scene import Scene
+    if curve.cusp is None:
+        return []
+    scene = Scene(curve.config)
+    R0 = scene.dimensionless().R0
+    lc = curve.cusp.tension_pN_per_nm
+    out = []
+    for name, kind in (("closed", "minimum"), ("open", "maximum")):
+        side = curve.side(name)
+        other = curve.side("open" if name == "closed" else "closed")
+        if not side or not other:
+            continue
+        top = min(max(p.tension_pN_per_nm for p in side), curve.start_tension_pN_per_nm)
+        ts = np.array([q.tension_pN_per_nm for q in other])
+        hs = np.array([q.tip_curvature_per_nm for q in other])
+        o = np.argsort(ts)
+        picked = []
+        for f in fractions:
+            p = min(side, key=lambda q: abs(q.tension_pN_per_nm - (lc + f * (top - lc))))
+            if p in picked:
+                continue
+            picked.append(p)
+            gap = abs(p.tip_curvature_per_nm - float(np.interp(p.tension_pN_per_nm, ts[o], hs[o]))) * R0
+            step = min((0.0125 if kind == "maximum" else 0.0025) * scene.dimensionless().c0, gap / 8)
+            sc = scene.with_value("membrane.tension", p.tension_pN_per_nm).with_value("coat.area", p.coat_area_nm2)
+            row = {"side": name, "turn": kind, "tension_pN_per_nm": p.tension_pN_per_nm,
+                   "nlp_coat_area_nm2": p.coat_area_nm2, "nlp_tip_curvature_per_nm": p.tip_curvature_per_nm}
+            t0 = time.perf_counter()
+            try:
+                b = fold_near(sc, p.solution, kind, tol=tol, step=step)
+                row.update(bvp_coat_area_nm2=b["coat_area_nm2"], bvp_tip_curvature_per_nm=b["tip_curvature_per_nm"],
+                           rel=p.coat_area_nm2 / b["coat_area_nm2"] - 1, interior=b["interior"])
+            except Exception as exc:         # noqa: BLE001 - a failed check is data
+                row.update(error=f"{type(exc).__name__}: {str(exc)[:200]}")
+            row["seconds"] = time.perf_counter() - t0
+            out.append(row)
+    return out

@@ -1,0 +1,436 @@
+"""The curve of folds in (lambda0, coat area) at fixed C0, and the cusp where its two branches
+meet (issue 14, item 5; docs/foldcurve.md).
+
+Fold points. With a generalized displacement Z held (casmem.solvers.trace), a free equilibrium
+is F(v, Z; lambda0) = 0 (F the held constraint's multiplier, v the coat area), and it is a fold
+of the free problem exactly where the stiffness k = -dF/dZ vanishes: the free problem's KKT
+matrix is singular there (Tracer.refine_fold). A fold point is therefore a root (v, lambda0) of
+(F, k) = 0: F = 0 for v by the tracer's secant, k = 0 for lambda0 by a secant, each k one
+sensitivity solve on the Newton fast path's banded factorization (SceneSolver.load_stiffness).
+
+The curve. In the cusp's normal form E* = Z^4/4 - a Z^2/2 - b Z (a ~ lambda_c - lambda0,
+b ~ v - v_c) the folds are a = 3 Z^2, b = -2 Z^3: the fold curve is smooth in (Z, lambda0),
+with lambda0 extremal at the cusp, and the root in lambda0 on a line across the curve is simple
+there too. So the curve is continued by pseudo-arclength in the scaled (Z, log lambda0) plane
+(predictor along the secant, corrector = a secant for k = 0 on the normal line), which passes
+the cusp and turns of Z alike, and the cusp is the minimum of lambda0 along it (successive
+parabolic interpolation over arclength, every vertex corrected onto the curve).
+
+Controls. The closed-fold side and the cusp are followed holding the collar mean radius: the
+coat height's held problem stops solving near the cusp (C0 = 0.05 1/nm: beyond lambda0 ~ 0.084
+pN/nm). The open fold is continued outward (higher tension) holding the coat height, until it
+reaches the scan's last coat area: the snapthrough / open boundary of the phase diagram.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from .trace import CONTROLS, Tracer
+from ..model.physics import vesiculation_number
+from ..model.scene import Scene
+from ..transcription.solution import Solution
+
+SIDES = {"minimum": "closed", "maximum": "open"}     # the fold's turn in v -> the branch it ends
+
+
+@dataclass(frozen=True)
+class FoldPoint:
+    """One fold of the free problem, in the held problem's terms (dimensionless z)."""
+    tension: float            # lambda0, pN/nm
+    value: float              # coat area at the fold, nm^2
+    z: float                  # the held displacement (R0 units)
+    control: str              # a key of trace.CONTROLS
+    solution: Solution
+    stiffness: float          # k at the point (~0)
+    dF_dv: float
+    solves: int = 0
+
+
+class FoldContinuation:
+    """Fold points of one coat-area scene as lambda0 varies, one held control."""
+
+    ZS, US = 0.05, 0.03       # arclength scales: 1 nm of held displacement, 3% of tension
+
+    def __init__(self, scene: Scene, control: str, log: Optional[Callable[[str], None]] = None):
+        if scene.get("scan.parameter") != "coat.area":
+            raise ValueError("the fold curve is computed for coat-area scans")
+        if control not in CONTROLS:
+            raise ValueError(f"control must be one of {list(CONTROLS)}")
+        self.scene, self.control, self.log = scene, control, log
+        self.R0 = scene.dimensionless().R0
+        self._tracer: Optional[tuple] = None
+        self.solves = 0
+        self.refused = 0          # arclength steps refused (halved)
+
+    def tracer(self, tension: float) -> Tracer:
+        """The tracer of the scene at this tension (the NLP and its fast path are cached per
+        structure, so a new tension costs only the Scene)."""
+        if self._tracer is None or self._tracer[0] != tension:
+            sc = self.scene.with_value("membrane.tension", tension)
+            self._tracer = (tension, Tracer(sc, progress=False))
+        return self._tracer[1]
+
+    def evaluate(self, z, tension, v_guess, warm: Solution, slope: float):
+        """(v, solution, k, dF/dv) of the free equilibrium at held z and this tension, or None."""
+        tr = self.tracer(tension)
+        n0 = tr.solves
+        try:
+            res = tr.equilibrium(z, v_guess, warm, slope, control=self.control)
+            k = float("nan") if res is None else tr.stiffness(res[0], z, res[1], control=self.control)[0]
+        finally:
+            self.solves += tr.solves - n0
+        if res is None or not math.isfinite(k):
+            return None
+        v, sol, sl, _, _ = res
+        return v, sol, k, sl
+
+    def point(self, z, tension, r, solves) -> FoldPoint:
+        return FoldPoint(tension, r[0], z, self.control, r[1], r[2], r[3], solves)
+
+    def fold_at(self, z: float, tension: float, v_guess: float, warm: Solution, slope: float,
+                dlog: float = 1e-3, utol: float = 1e-11, max_iter: int = 30) -> Optional[FoldPoint]:
+        """The fold point at held z: the root in lambda0 of k (secant in u = log lambda0 from
+        tension and tension e^dlog), each equilibrium warm-started from the last."""
+        n0 = self.solves
+        a = self.evaluate(z, tension, v_guess, warm, slope)
+        if a is None:
+            return None
+        ua, ub = math.log(tension), math.log(tension) + dlog
+        b = self.evaluate(z, math.exp(ub), a[0], a[1], a[3])
+        if b is None:
+            return None
+        for _ in range(max_iter):
+            if b[2] == a[2] or abs(ub - ua) < utol:
+                break
+            uc = ub - b[2] * (ub - ua) / (b[2] - a[2])
+            uc = min(max(uc, ub - 0.3), ub + 0.3)            # at most a 35% change per step
+            c = self.evaluate(z, math.exp(uc), b[0] + (b[0] - a[0]) * (uc - ub) / (ub - ua), b[1], b[3])
+            if c is None:
+                return None
+            ua, a, ub, b = ub, b, uc, c
+        if abs(ub - ua) > 1e3 * utol:
+            return None
+        return self.point(z, math.exp(ub), b, self.solves - n0)
+
+    def fold_on_line(self, z0, u0, nz, nu, v_guess, warm: Solution, slope: float,
+                     ttol: float = 1e-9, max_iter: int = 30) -> Optional[FoldPoint]:
+        """The fold point on the line (z0 + t nz ZS, u0 + t nu US), u = log lambda0: the root in
+        t of k (secant from t = 0 and t = 1e-3)."""
+        n0 = self.solves
+
+        def at(t, vg, w, sl):
+            r = self.evaluate(z0 + t * nz * self.ZS, math.exp(u0 + t * nu * self.US), vg, w, sl)
+            return None if r is None else (t,) + r
+        a = at(0.0, v_guess, warm, slope)
+        b = None if a is None else at(1e-3, a[1], a[2], a[4])
+        if b is None:
+            return None
+        for _ in range(max_iter):
+            if b[3] == a[3] or abs(b[0] - a[0]) < ttol:
+                break
+            tc = b[0] - b[3] * (b[0] - a[0]) / (b[3] - a[3])
+            tc = min(max(tc, b[0] - 0.5), b[0] + 0.5)
+            c = at(tc, b[1] + (b[1] - a[1]) * (tc - b[0]) / (b[0] - a[0]), b[2], b[4])
+            if c is None:
+                return None
+            a, b = b, c
+        if abs(b[0] - a[0]) > 1e3 * ttol:
+            return None
+        t = b[0]
+        return self.point(z0 + t * nz * self.ZS, math.exp(u0 + t * nu * self.US), b[1:], self.solves - n0)
+
+    def march(self, start: FoldPoint, z_end: float, h0: float, stop=None, max_points: int = 80,
+              du_max: float = 0.03, h_min: float = 1e-4) -> list:
+        """Fold points from `start` toward held displacement z_end, adaptive steps in z (first
+        h0, halved when a step fails or changes log lambda0 by more than du_max, 1.5x after easy
+        steps), each predicted by extrapolating the last three (quadratic in z). Ends at z_end,
+        at a step below h_min, or when stop(point) is true. (Z is monotone along the open fold's
+        side, where no turn of Z needs the arclength.)"""
+        pts = [start]
+        sign = math.copysign(1.0, z_end - start.z)
+        h = abs(h0)
+        while len(pts) < max_points and (z_end - pts[-1].z) * sign > 1e-12:
+            z = pts[-1].z + sign * min(h, abs(z_end - pts[-1].z))
+            last = pts[-3:]
+            zs = np.array([p.z for p in last]) - last[-1].z
+            deg = min(len(zs) - 1, 2)
+            lam, v = pts[-1].tension, pts[-1].value
+            if deg:
+                lam = float(np.exp(np.polyval(np.polyfit(zs, [math.log(p.tension) for p in last], deg), z - last[-1].z)))
+                v = float(np.polyval(np.polyfit(zs, [p.value for p in last], deg), z - last[-1].z))
+            p = self.fold_at(z, lam, v, pts[-1].solution, pts[-1].dF_dv)
+            du = None if p is None else abs(math.log(p.tension / pts[-1].tension))
+            if p is None or du > du_max:
+                h *= 0.5
+                if h < h_min:
+                    break
+                continue
+            pts.append(p)
+            if stop is not None and stop(p):
+                break
+            if du < 0.3 * du_max:
+                h *= 1.5
+        return pts
+
+    def arclength(self, p0: FoldPoint, p1: FoldPoint, h0: float = 0.2, stop=None, max_points: int = 60,
+                  h_max: float = 1.0, h_min: float = 1e-4) -> list:
+        """Fold points by pseudo-arclength in the scaled (Z, log lambda0) plane from p0, p1
+        (direction p0 -> p1): predictor along the secant, corrector `fold_on_line` on its
+        normal; a corrected point must lie ahead of b and within 2h of it, else h is halved.
+        Ends after max_points, at a step below h_min, or when stop(point) is true."""
+        pts = [p0, p1]
+        h = h0
+        while len(pts) < max_points:
+            a, b = pts[-2], pts[-1]
+            dz = (b.z - a.z) / self.ZS
+            du = math.log(b.tension / a.tension) / self.US
+            nrm = math.hypot(dz, du)
+            tz, tu = dz / nrm, du / nrm
+            zp, up = b.z + h * tz * self.ZS, math.log(b.tension) + h * tu * self.US
+            p = self.fold_on_line(zp, up, -tu, tz, b.value + h * (b.value - a.value) / nrm, b.solution, b.dF_dv)
+            ok = p is not None
+            if ok:
+                dzp, dup = (p.z - b.z) / self.ZS, math.log(p.tension / b.tension) / self.US
+                ok = dzp * tz + dup * tu > 0 and math.hypot(dzp, dup) < 2.0 * h
+            if not ok:
+                self.refused += 1
+                if self.log:
+                    self.log(f"fold curve: step {h:.3g} refused at lambda0 {math.exp(up):.6g} pN/nm, "
+                             f"z {zp * self.R0:.4f} nm")
+                h *= 0.5
+                if h < h_min:
+                    break
+                continue
+            pts.append(p)
+            if stop is not None and stop(p):
+                break
+            if p.solves < 25:
+                h = min(1.5 * h, h_max)
+        return pts
+
+    def arc(self, pts: list) -> np.ndarray:
+        """Scaled arclength along pts."""
+        d = [0.0]
+        for a, b in zip(pts[:-1], pts[1:]):
+            d.append(d[-1] + math.hypot((b.z - a.z) / self.ZS, math.log(b.tension / a.tension) / self.US))
+        return np.array(d)
+
+    def cusp(self, pts: list, stol: float = 1e-4, max_iter: int = 12):
+        """The minimum of lambda0 along the fold curve (`pts` in curve order, bracketing it):
+        successive parabolic interpolation of log lambda0 over the scaled arclength, each vertex
+        corrected onto the curve (`fold_on_line` on the normal of the local fit). Returns
+        (the interpolated cusp as a dict, the three points around it, probes) or None."""
+        u = np.log([p.tension for p in pts])
+        i = int(np.argmin(u))
+        if not 0 < i < len(pts) - 1:
+            return None
+        trio, probes = list(pts[i - 1:i + 2]), 0
+        for _ in range(max_iter):
+            sv = self.arc(trio)
+            s1 = sv - sv[1]
+            cf = np.polyfit(s1, np.log([p.tension for p in trio]), 2)
+            if cf[0] <= 0:
+                return None
+            ss = -cf[1] / (2 * cf[0])
+            if not (s1[0] < ss < s1[2]) or np.min(np.abs(ss - s1)) < stol:
+                break
+            zq = np.polyfit(s1, [p.z for p in trio], 2)
+            vq = np.polyfit(s1, [p.value for p in trio], 2)
+            tz = float(np.polyval(np.polyder(zq), ss)) / self.ZS
+            tu = float(np.polyval(np.polyder(cf), ss)) / self.US
+            nrm = math.hypot(tz, tu)
+            zp = float(np.polyval(zq, ss))
+            near = min(trio, key=lambda q: abs(q.z - zp))
+            p = self.fold_on_line(zp, float(np.polyval(cf, ss)), -tu / nrm, tz / nrm, float(np.polyval(vq, ss)),
+                                  near.solution, near.dF_dv)
+            probes += 1
+            if p is None:
+                break
+            j = 1 if ss < 0 else 2               # keep the three around the vertex, in curve order
+            cand = trio[:j] + [p] + trio[j:]
+            k = min(max(int(np.argmin([q.tension for q in cand])), 1), len(cand) - 2)
+            trio = cand[k - 1:k + 2]
+        sv = self.arc(trio)
+        s1 = sv - sv[1]
+        cf = np.polyfit(s1, np.log([p.tension for p in trio]), 2)
+        ss = -cf[1] / (2 * cf[0])
+
+        def at(f):
+            return float(np.polyval(np.polyfit(s1, [f(p) for p in trio], 2), ss))
+        return {"tension": float(np.exp(np.polyval(cf, ss))), "value": at(lambda p: p.value),
+                "tip_curvature": at(lambda p: p.solution.tip_curvature), "z": at(lambda p: p.z)}, trio, probes
+
+    def open_boundary(self, a: FoldPoint, b: FoldPoint, area: float, rtol: float = 1e-10,
+                      max_iter: int = 20) -> Optional[FoldPoint]:
+        """The fold point whose coat area is `area`, between fold points a and b that bracket
+        it: regula falsi (Illinois) in z, each probe a fold point (fold_at)."""
+        fa, fb = a.value - area, b.value - area
+        if fa * fb > 0:
+            return None
+        side = 0
+        for _ in range(max_iter):
+            if abs(fb) <= rtol * area:
+                return b
+            if abs(fa) <= rtol * area:
+                return a
+            z = (a.z * fb - b.z * fa) / (fb - fa)
+            w = (z - a.z) / (b.z - a.z)
+            near = a if w < 0.5 else b
+            lam = math.exp(math.log(a.tension) + w * math.log(b.tension / a.tension))
+            p = self.fold_at(z, lam, a.value + w * (b.value - a.value), near.solution, near.dF_dv)
+            if p is None:
+                return None
+            fp = p.value - area
+            if fp * fb < 0:
+                a, fa = b, fb
+                side = 0
+            else:
+                fa *= 0.5 if side == 1 else 1.0
+                side = 1
+            b, fb = p, fp
+        return b if abs(fb) <= 1e3 * rtol * area else None
+
+
+def nearest_traced(points, fold, R0: float):
+    """The held point of a trace nearest a traced fold (by relative area and H(0))."""
+    held = [p for p in points if p.control != "free"]
+    h = fold.tip_curvature_per_nm
+    return min(held, key=lambda p: abs(p.value / fold.value - 1) + abs(p.solution.tip_curvature / R0 / h - 1),
+               default=None)
+
+
+def _as_point(p: FoldPoint, side: str, scene: Scene, R0: float):
+    from ..result import FoldCurvePoint
+    return FoldCurvePoint(
+        side=side, tension_pN_per_nm=p.tension,
+        vesiculation_number=vesiculation_number(scene.get("coat.spontaneous_curvature"), scene.k_bare, p.tension),
+        coat_area_nm2=p.value, tip_curvature_per_nm=p.solution.tip_curvature / R0, held=CONTROLS[p.control],
+        held_displacement_nm=p.z * R0, stiffness=p.stiffness, solves=p.solves, solution=p.solution)
+
+
+def _sides(fc: FoldContinuation, pts: list) -> list:
+    """closed / open for each point of a curve through the cusp (curve order, from the closed
+    fold): before or after the minimum of lambda0 in arclength (the vertex of the parabola of
+    log lambda0 through the lowest point and its neighbours)."""
+    s = fc.arc(pts)
+    u = np.log([p.tension for p in pts])
+    i = int(np.argmin(u))
+    cf = np.polyfit(s[i - 1:i + 2] - s[i], u[i - 1:i + 2], 2)
+    s_cusp = s[i] - cf[1] / (2 * cf[0])
+    return ["closed" if si < s_cusp else "open" for si in s]
+
+
+def fold_curve(scene: Scene, max_points: int = 80, log: Optional[Callable[[str], None]] = None):
+    """The fold curve of a coat-area scene (casmem.result.FoldCurve), seeded by a trace at the
+    scene's own tension, which must lie in the bistable range (both folds within the scan).
+
+    1. Trace the scene (casmem.solvers.trace) through both folds.
+    2. Closed-fold side: from the traced closed fold, holding the collar mean radius, pseudo-
+       arclength through the cusp and up the open-fold side until lambda0 is back at the start
+       tension (or the curve cannot be continued); the cusp is the minimum of lambda0.
+    3. Open-fold side beyond: from the traced open fold, holding the coat height, toward higher
+       tension until the open fold reaches scan.stop, the open boundary (located there exactly).
+    A failure at any stage is the result's status and message, never an exception.
+    """
+    from ..result import Cusp, FoldCurve
+    t0 = time.perf_counter()
+    say = log or (lambda s: None)
+    R0 = scene.dimensionless().R0
+    c0, lam0 = scene.get("coat.spontaneous_curvature"), scene.get("membrane.tension")
+    ves = lambda t: vesiculation_number(c0, scene.k_bare, t)       # noqa: E731
+    a_stop = float(scene.get("scan.stop"))
+    head = dict(spontaneous_curvature_per_nm=c0, intervals=scene.get("mesh.intervals"),
+                start_tension_pN_per_nm=lam0, open_boundary_coat_area_nm2=a_stop, config=scene.cfg)
+    counters = {"trace_solves": 0, "closed_side_solves": 0, "open_side_solves": 0, "refused_steps": 0}
+
+    def result(status, message, cusp=None, lam_open=None, points=(), folds=()):
+        return FoldCurve(success=status == "ok", status=status, message=message, cusp=cusp,
+                         open_boundary_tension_pN_per_nm=lam_open,
+                         open_boundary_vesiculation_number=None if lam_open is None else ves(lam_open),
+                         points=tuple(points), traced_folds=tuple(folds), solves=sum(
+                             v for k, v in counters.items() if k.endswith("solves")),
+                         seconds=time.perf_counter() - t0, stats=dict(counters), **head)
+    if scene.get("scan.parameter") != "coat.area" or not c0 or scene.get("load.type") is not None:
+        return result("failed", "a fold curve needs a coat-area scan with C0 != 0 and no load")
+    try:
+        tr = Tracer(scene, progress=False).run()
+    except Exception as exc:         # noqa: BLE001 - a failed trace is data
+        return result("failed", f"the seed trace raised {type(exc).__name__}: {exc}")
+    counters["trace_solves"] = tr.solves
+    folds = {f.turn: f for f in tr.folds if f.kind == "traced"}
+    say(f"fold curve C0 {c0:g}: trace at lambda0 {lam0:.6g} pN/nm, {len(tr.points)} points, "
+        f"{len(tr.folds)} fold(s), {time.perf_counter() - t0:.1f} s")
+    if set(folds) != {"maximum", "minimum"}:
+        return result("failed", f"the trace at lambda0 = {lam0:.6g} pN/nm (Ves {ves(lam0):.4g}) found "
+                      f"{len(folds)} of the two folds ({tr.stopped_by}): start inside the bistable range",
+                      folds=tr.folds)
+    fo, fc = folds["maximum"], folds["minimum"]
+    po, pc = nearest_traced(tr.points, fo, R0), nearest_traced(tr.points, fc, R0)
+    icol = list(CONTROLS).index("collar_pinch")
+
+    # 2. closed side, the cusp, and back up the open side (collar held)
+    closed = FoldContinuation(scene, "collar_pinch", log)
+    zc = fc.held_displacement_nm / R0 if fc.held == CONTROLS["collar_pinch"] else pc.displacements[icol]
+    slope = pc.dF_dv if pc.control == "collar_pinch" else closed.tracer(lam0).dF_dv(pc.value, pc.solution, zc,
+                                                                                   "collar_pinch")[0]
+    start = None if slope is None else closed.fold_at(zc, lam0, fc.value, pc.solution, slope)
+    second = [] if start is None else closed.march(start, po.displacements[icol],
+                                                   abs(po.displacements[icol] - zc) / 30, max_points=2)
+    if len(second) < 2:
+        counters["closed_side_solves"] = closed.solves
+        return result("failed", f"no fold point next to the traced closed fold (collar mean radius "
+                      f"{zc * R0:.4f} nm held)", folds=tr.folds)
+    low = [lam0]
+
+    def back_up(p):           # past the cusp and back at the start tension on the open side
+        low[0] = min(low[0], p.tension)
+        return low[0] < 0.99 * lam0 and p.tension > lam0
+    inner = closed.arclength(second[0], second[1], max_points=max_points, stop=back_up)
+    found = closed.cusp(inner)
+    counters["closed_side_solves"], counters["refused_steps"] = closed.solves, closed.refused
+    cusp, sides = None, ["closed"] * len(inner)
+    if found is not None:
+        c, _, probes = found
+        cusp = Cusp(tension_pN_per_nm=c["tension"], vesiculation_number=ves(c["tension"]),
+                    coat_area_nm2=c["value"], tip_curvature_per_nm=c["tip_curvature"] / R0,
+                    held_displacement_nm=c["z"] * R0, probes=probes)
+        sides = _sides(closed, inner)
+        say(f"fold curve C0 {c0:g}: cusp at lambda0 {cusp.tension_pN_per_nm:.9g} pN/nm (Ves "
+            f"{cusp.vesiculation_number:.6f}), {len(inner)} points, {closed.solves} solves")
+    # the open side beyond the start tension is step 3's (coat height held)
+    pts = [_as_point(p, side, scene, R0) for p, side in zip(inner, sides)
+           if not (side == "open" and p.tension > lam0)]
+
+    # 3. the open side beyond the start tension (coat height held) to the open boundary
+    iheight = list(CONTROLS).index("coat_pull")
+    opened = FoldContinuation(scene, "coat_pull", log)
+    zo = fo.held_displacement_nm / R0 if fo.held == CONTROLS["coat_pull"] else po.displacements[iheight]
+    slope = po.dF_dv if po.control == "coat_pull" else opened.tracer(lam0).dF_dv(po.value, po.solution, zo,
+                                                                                "coat_pull")[0]
+    ostart = None if slope is None else opened.fold_at(zo, lam0, fo.value, po.solution, slope)
+    lam_open, outer = None, []
+    if ostart is not None:
+        dz = abs(zo - pc.displacements[iheight])
+        outer = opened.march(ostart, zo + 50 * (zo - pc.displacements[iheight]), dz / 16, max_points=max_points,
+                             stop=lambda p: p.value > a_stop)
+        if outer[-1].value > a_stop and len(outer) > 1:
+            b = opened.open_boundary(outer[-2], outer[-1], a_stop)
+            if b is not None:
+                lam_open = b.tension
+                outer = outer[:-1] + [b]
+    counters["open_side_solves"] = opened.solves
+    pts += [_as_point(p, "open", scene, R0) for p in outer]
+    if cusp is not None and lam_open is not None:
+        return result("ok", f"cusp at lambda0 {cusp.tension_pN_per_nm:.6g} pN/nm (Ves {cusp.vesiculation_number:.4f}); "
+                      f"open boundary at lambda0 {lam_open:.6g} pN/nm (Ves {ves(lam_open):.4f})",
+                      cusp, lam_open, pts, tr.folds)
+    missing = [w for w, ok in (("the cusp (the closed-fold side did not pass a minimum of lambda0)", cusp),
+                               (f"the open boundary (the open fold did not reach {a_stop:g} nm^2)", lam_open))
+               if ok is None]
+    return result("partial" if cusp is not None or lam_open is not None else "failed",
+                  "not found: " + "; ".join(missing), cusp, lam_open, pts, tr.folds)
