@@ -6,13 +6,15 @@ energy minimization (CasADi + IPOPT).
     run = casmem.scan("configs/snapthrough-trace.yaml")
     report = casmem.check("results/coat-growth-low-tension")
     result = casmem.sweep("configs/phase-diagram.yaml", workers=2)
+    curve = casmem.fold_curve("configs/snapthrough-trace.yaml")      # the cusp at its C0
 
 Energies follow W = k (H - C)^2 with k twice the usual kappa; units nm, pN, kBT.
 """
 __version__ = "0.2.0"
 
-from .api import ConfigError, check, scan, scene, solve, sweep          # noqa: E402
-from .result import Equilibrium, Fold, Run                              # noqa: E402
+from .api import ConfigError, check, fold_curve, scan, scene, solve, sweep   # noqa: E402
+from .result import Cusp, Equilibrium, Fold, FoldCurve, Run                 # noqa: E402
 
-__all__ = ["solve", "scan", "check", "sweep", "scene", "Equilibrium", "Fold", "Run", "ConfigError",
+__all__ = ["solve", "scan", "check", "sweep", "fold_curve", "scene", "Equilibrium", "Fold", "Run", "FoldCurve",
+           "Cusp", "ConfigError",
            "__version__"]

@@ -5,6 +5,8 @@
     eq.tip_curvature_per_nm, eq.energy_kBT["total"], eq.r_nm, eq.z_nm
     run = casmem.scan("configs/snapthrough-trace.yaml")          # in memory; out=DIR writes a run
     run.rows, run.equilibria, run.folds
+    curve = casmem.fold_curve("configs/snapthrough-trace.yaml")  # seeded at its 0.02 pN/nm
+    curve.cusp.tension_pN_per_nm, curve.cusp.vesiculation_number, curve.side("open")
 
 `config` is a YAML path or a dict with the YAML's keys; `set` a dict of dotted keys. Bad input
 raises casmem.ConfigError (a ValueError) naming the key and what is allowed; a failed solve is
@@ -19,7 +21,7 @@ from typing import Optional
 from .io.atomic import WriteFailed, reason
 from .model import config as cfgmod
 from .model.scene import Scene
-from .result import Equilibrium, Fold, Run
+from .result import Equilibrium, Fold, FoldCurve, Run
 
 ConfigError = cfgmod.ConfigError
 
@@ -163,6 +165,19 @@ def sweep(config, set: Optional[dict] = None, out=None, *, workers: Optional[int
     cfg = cfgmod.load(config, set)
     return run_sweep(cfg, output_dir(cfg, out), workers=workers, backend=backend,
                      retry_failed=retry_failed, plots=plots, log=log)
+
+
+def fold_curve(config, set: Optional[dict] = None, *, intervals: Optional[int] = None,
+               max_points: int = 150, log=None) -> FoldCurve:
+    """The curve of folds in (lambda0, coat area) of a coat-area scan at fixed C0, its cusp and
+    the open boundary (where the open fold reaches scan.stop), seeded by a trace at the config's
+    membrane.tension, which must lie in the bistable range (casmem.solvers.foldcurve,
+    docs/foldcurve.md). The config is used as given (a sweep's scaling is casmem.sweeps.cusps'
+    business). intervals: mesh.intervals for this computation. A failed continuation is a
+    FoldCurve with success False, never an exception (bad input raises ConfigError)."""
+    from .solvers.foldcurve import fold_curve as compute
+    sc = scene(config, dict(set or {}, **({} if intervals is None else {"mesh.intervals": intervals})))
+    return compute(sc, max_points=max_points, log=log)
 
 
 def check(target, *, steps=None, every: Optional[int] = None, edge: Optional[str] = None,

@@ -267,33 +267,40 @@ class FoldContinuation:
 
     def open_boundary(self, a: FoldPoint, b: FoldPoint, area: float, rtol: float = 1e-10,
                       max_iter: int = 20) -> Optional[FoldPoint]:
-        """The fold point whose coat area is `area`, between fold points a and b that bracket
-        it: regula falsi (Illinois) in z, each probe a fold point (fold_at)."""
-        fa, fb = a.value - area, b.value - area
-        if fa * fb > 0:
+        """The fold point whose coat area is `area`, between consecutive curve points a and b that
+        bracket it: regula falsi (Illinois) in the position t along the chord a -> b, each probe
+        the fold point on the chord's normal through it (`fold_on_line`; valid across a turn of Z)."""
+        dz, du = (b.z - a.z) / self.ZS, math.log(b.tension / a.tension) / self.US
+        nrm = math.hypot(dz, du)
+        nz, nu = -du / nrm, dz / nrm
+        ends = [(0.0, a, a.value - area), (1.0, b, b.value - area)]
+        if ends[0][2] * ends[1][2] > 0:
             return None
         side = 0
+        lo, hi = ends
         for _ in range(max_iter):
-            if abs(fb) <= rtol * area:
-                return b
-            if abs(fa) <= rtol * area:
-                return a
-            z = (a.z * fb - b.z * fa) / (fb - fa)
-            w = (z - a.z) / (b.z - a.z)
-            near = a if w < 0.5 else b
-            lam = math.exp(math.log(a.tension) + w * math.log(b.tension / a.tension))
-            p = self.fold_at(z, lam, a.value + w * (b.value - a.value), near.solution, near.dF_dv)
+            best = min((lo, hi), key=lambda e: abs(e[2]))
+            if abs(best[2]) <= rtol * area:
+                return best[1]
+            t = (lo[0] * hi[2] - hi[0] * lo[2]) / (hi[2] - lo[2])
+            near = lo[1] if t < 0.5 else hi[1]
+            p = self.fold_on_line(a.z + t * (b.z - a.z), math.log(a.tension) + t * math.log(b.tension / a.tension),
+                                  nz, nu, a.value + t * (b.value - a.value), near.solution, near.dF_dv)
             if p is None:
                 return None
-            fp = p.value - area
-            if fp * fb < 0:
-                a, fa = b, fb
-                side = 0
+            new = (t, p, p.value - area)
+            if new[2] * lo[2] > 0:
+                lo = new
+                if side == -1:
+                    hi = (hi[0], hi[1], 0.5 * hi[2])
+                side = -1
             else:
-                fa *= 0.5 if side == 1 else 1.0
+                hi = new
+                if side == 1:
+                    lo = (lo[0], lo[1], 0.5 * lo[2])
                 side = 1
-            b, fb = p, fp
-        return b if abs(fb) <= 1e3 * rtol * area else None
+        best = min((lo, hi), key=lambda e: abs(e[1].value - area))
+        return best[1] if abs(best[1].value - area) <= 1e3 * rtol * area else None
 
 
 def nearest_traced(points, fold, R0: float):
@@ -325,7 +332,7 @@ def _sides(fc: FoldContinuation, pts: list) -> list:
     return ["closed" if si < s_cusp else "open" for si in s]
 
 
-def fold_curve(scene: Scene, max_points: int = 80, log: Optional[Callable[[str], None]] = None):
+def fold_curve(scene: Scene, max_points: int = 150, log: Optional[Callable[[str], None]] = None):
     """The fold curve of a coat-area scene (casmem.result.FoldCurve), seeded by a trace at the
     scene's own tension, which must lie in the bistable range (both folds within the scan).
 
@@ -415,14 +422,27 @@ def fold_curve(scene: Scene, max_points: int = 80, log: Optional[Callable[[str],
     ostart = None if slope is None else opened.fold_at(zo, lam0, fo.value, po.solution, slope)
     lam_open, outer = None, []
     if ostart is not None:
-        dz = abs(zo - pc.displacements[iheight])
-        outer = opened.march(ostart, zo + 50 * (zo - pc.displacements[iheight]), dz / 16, max_points=max_points,
-                             stop=lambda p: p.value > a_stop)
-        if outer[-1].value > a_stop and len(outer) > 1:
-            b = opened.open_boundary(outer[-2], outer[-1], a_stop)
-            if b is not None:
-                lam_open = b.tension
-                outer = outer[:-1] + [b]
+        # toward higher tension: which way of Z that is depends on the start (the coat height is
+        # not monotone between the folds), so one probe step decides
+        # (the coat height turns along this side, e.g. C0 = 0.05 1/nm near 0.2 pN/nm from a start
+        # at 0.12: arclength, not a march in Z)
+        h, probe = abs(zo - pc.displacements[iheight]) / 16, None
+        for _ in range(6):
+            for dz in (h, -h):
+                probe = opened.fold_at(zo + dz, lam0, fo.value, ostart.solution, ostart.dF_dv)
+                if probe is not None and probe.tension > lam0:
+                    break
+                probe = None
+            if probe is not None:
+                break
+            h *= 0.25
+        outer = [ostart] if probe is None else [ostart, probe] if probe.value > a_stop else \
+            opened.arclength(ostart, probe, max_points=max_points, stop=lambda p: p.value > a_stop)
+        i = next((i for i, p in enumerate(outer) if p.value > a_stop), None)
+        if i:
+            b = opened.open_boundary(outer[i - 1], outer[i], a_stop)
+            outer = outer[:i] + ([] if b is None else [b])
+            lam_open = None if b is None else b.tension
     counters["open_side_solves"] = opened.solves
     pts += [_as_point(p, "open", scene, R0) for p in outer]
     if cusp is not None and lam_open is not None:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 from matplotlib.ticker import FuncFormatter
@@ -18,12 +19,18 @@ STYLE = {  # the paper's colours (Fig. 5): blue closed, green snapthrough, red o
 }
 
 
-def plot_sweep(out, cfg: dict, recs: list) -> list[Path]:
+def plot_sweep(out, cfg: dict, recs: list, cusps: Optional[list] = None) -> list[Path]:
+    """phase_diagram.png (with the computed bistable band when fold-curve rows are given, or
+    found in OUT/cusps.json) and cusp.png."""
     out = Path(out)
     if not recs:
         return []
+    if cusps is None:
+        from .cusps import load_cusps
+        cusps = load_cusps(out)
     sub = sweep_subtitle(cfg, recs)
-    return [p for p in (phase_diagram(out, cfg, recs, sub), cusp(out, cfg, recs, sub)) if p is not None]
+    return [p for p in (phase_diagram(out, cfg, recs, sub, cusps), cusp(out, cfg, recs, sub, cusps))
+            if p is not None]
 
 
 def sweep_subtitle(cfg: dict, recs: list) -> str:
@@ -49,10 +56,31 @@ def sweep_subtitle(cfg: dict, recs: list) -> str:
     return SEPARATOR.join(parts)
 
 
-def phase_diagram(out: Path, cfg: dict, recs: list, sub: str) -> Path:
+def bistable_band(ax, k: float, cusps: list) -> None:
+    """The computed bistable region: at each C0 with a fold curve, lambda0 from the cusp to the
+    open boundary; between them the band follows the interpolated Ves of both edges (under the
+    sweep's scaling Ves is the only group that moves them, docs/foldcurve.md)."""
+    from .cusps import band
+    rows = band(cusps or [])
+    if not rows:
+        return
+    c0, lc, lo, vc, vo = (np.array(v) for v in zip(*rows))
+    if len(c0) > 1:
+        cc = np.linspace(c0.min(), c0.max(), 200)
+        ves_c, ves_o = np.interp(cc, c0, vc), np.interp(cc, c0, vo)
+        # lambda0 = k (C0 / (2 Ves))^2
+        ax.fill_betweenx(cc, k * (cc / (2 * ves_c)) ** 2, k * (cc / (2 * ves_o)) ** 2, color="tab:green",
+                         alpha=0.2, lw=0, label=f"bistable (fold curves): {vo.min():.3f} < Ves < {vc.max():.3f}")
+    ax.hlines(c0, lc, lo, color="tab:green", lw=3, alpha=0.6, label=None if len(c0) > 1 else "bistable (fold curve)")
+    ax.plot(lc, c0, "k>", ms=6, mfc="tab:green", label="cusp (the folds meet)", zorder=4)
+    ax.plot(lo, c0, "k<", ms=6, mfc="w", label="open fold at the last coat area", zorder=4)
+
+
+def phase_diagram(out: Path, cfg: dict, recs: list, sub: str, cusps: Optional[list] = None) -> Path:
     plt = pyplot()
     k = cfg["membrane"]["bending_rigidity"]
     fig, ax = plt.subplots(figsize=(8.0, 4.8), layout="constrained")
+    bistable_band(ax, k, cusps)
     for cls, st in STYLE.items():
         sel = [r for r in recs if r["classification"] == cls]
         if sel:
@@ -70,8 +98,14 @@ def phase_diagram(out: Path, cfg: dict, recs: list, sub: str) -> Path:
     ax.set_xlabel(r"edge tension $\lambda_0$ (pN/nm)")
     ax.set_ylabel(r"coat spontaneous curvature $C_0$ (1/nm)")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    head = title(fig, cfg.get("name", ""), "final shape of each coat-growth case", sub)
+    head = title(fig, cfg.get("name", ""), "final shape of each coat-growth case"
+                 + (" and the bistable region computed from the fold curves" if bistable_rows(cusps) else ""), sub)
     return save(fig, out / "phase_diagram.png", head, sub)
+
+
+def bistable_rows(cusps) -> list:
+    from .cusps import band
+    return band(cusps or []) or []
 
 
 def _edges(v: np.ndarray, log: bool) -> np.ndarray:
@@ -83,8 +117,10 @@ def _edges(v: np.ndarray, log: bool) -> np.ndarray:
     return np.exp(e) if log else e
 
 
-def cusp(out: Path, cfg: dict, recs: list, sub: str):
-    """H(0)/C0 over (coat area, lambda0), one panel per nonzero C0; folds marked."""
+def cusp(out: Path, cfg: dict, recs: list, sub: str, cusps: Optional[list] = None):
+    """H(0)/C0 over (coat area, lambda0), one panel per nonzero C0; folds marked, and the
+    computed fold curve with its cusp where sweep.fold_curves gave one."""
+    curves = {r["spontaneous_curvature_per_nm"]: r.get("curve") for r in cusps or [] if r.get("curve")}
     sel = [r for r in recs if r["spontaneous_curvature_per_nm"] != 0.0 and r["scan"]["parameter"] == "coat.area"]
     if not sel:
         return None
@@ -131,6 +167,15 @@ def cusp(out: Path, cfg: dict, recs: list, sub: str):
             fin = r.get("final") or {}
             if r["classification"] in ("closed", "snapthrough") and fin.get("coat_area_nm2"):
                 ax.plot(fin["coat_area_nm2"], r["tension_pN_per_nm"], "k|", ms=10, mew=1.5)
+        curve = curves.get(c0)
+        if curve:
+            for side, ls in (("closed", "-"), ("open", "--")):
+                pts = [q for q in curve["points"] if q["side"] == side]
+                if pts:
+                    ax.plot([q["coat_area_nm2"] for q in pts], [q["tension_pN_per_nm"] for q in pts], "w" + ls,
+                            lw=1.2)
+            if curve.get("cusp"):
+                ax.plot(curve["cusp"]["coat_area_nm2"], curve["cusp"]["tension_pN_per_nm"], "w>", ms=7, mec="k")
         ax.set_yscale("log")
         ax.set_title(f"C0 = {c0:.4g} 1/nm", fontsize=9)
         ax.set_xlabel("coat area (nm$^2$)", fontsize=8)
@@ -143,5 +188,7 @@ def cusp(out: Path, cfg: dict, recs: list, sub: str):
         cb = fig.colorbar(mesh, ax=axes.ravel().tolist(), shrink=0.8)
         cb.set_label("H(0) / C0 (tip curvature)")
     head = title(fig, cfg.get("name", ""), "cusp surface, H(0)/C0 over coat area and tension "
-                 "(white star: fold; black bar: neck closed; blank: past the stop)", sub)
+                 "(white star: fold; black bar: neck closed; blank: past the stop"
+                 + ("; white lines: computed fold curves, closed side solid, open dashed; triangle: cusp)" if curves
+                    else ")"), sub)
     return save(fig, out / "cusp.png", head, sub)

@@ -18,7 +18,7 @@ import os
 import socket
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -131,6 +131,7 @@ class SweepResult:
     wall_seconds: float
     status: str
     plots: list
+    cusps: list = field(default_factory=list)    # the fold curves' rows (sweep.fold_curves)
 
 
 def _dask_client():
@@ -151,11 +152,11 @@ def _dask_client():
         return Client(address)
 
 
-def _parallel(cases, workers, backend):
-    """Yield records as cases finish (any order)."""
+def _parallel(cases, workers, backend, fn=run_case):
+    """Yield fn(case) as cases finish (any order)."""
     if backend == "sequential" or (workers == 1 and backend in ("loky", "multiprocessing", "threading")):
         for c in cases:
-            yield run_case(c)
+            yield fn(c)
         return
     import contextlib
     from joblib import Parallel, delayed, parallel_config
@@ -168,7 +169,7 @@ def _parallel(cases, workers, backend):
         workers = max(workers, sum(client.nthreads().values()) or 1)
     with ctx:
         yield from Parallel(n_jobs=workers, return_as="generator_unordered", **kw)(
-            delayed(run_case)(c) for c in cases)
+            delayed(fn)(c) for c in cases)
 
 
 def run_sweep(cfg: dict, out, workers: Optional[int] = None, backend: Optional[str] = "config",
@@ -212,21 +213,34 @@ def run_sweep(cfg: dict, out, workers: Optional[int] = None, backend: Optional[s
         status = "write failed"
         log(f"casmem sweep: writing in {out} failed ({reason(exc)}): {computed} case(s) finished in this "
             f"run are kept; free space and rerun to finish the rest")
-    wall = time.perf_counter() - t0
     recs = _ordered(cases, records)
+    cusp_rows, t_cases = [], time.perf_counter() - t0
+    if status == "finished":
+        from .cusps import fold_curves_wanted, run_cusps
+        if fold_curves_wanted(cfg):
+            try:
+                cusp_rows = run_cusps(cfg, out, recs, lambda fn, jobs: _parallel(jobs, workers, backend, fn), log)
+            except KeyboardInterrupt:
+                status = "interrupted"
+                log("interrupted in the fold curves: the cases are kept; rerun to finish the fold curves")
+            except OSError as exc:
+                status = "write failed"
+                log(f"casmem sweep: writing the fold curves in {out} failed ({reason(exc)})")
+    wall = time.perf_counter() - t0
     made = []
     try:
         write_table(out, recs)
-        write_provenance(out, cfg, recs, dict(started=started, wall_seconds=wall, computed=computed,
+        write_provenance(out, cfg, recs, dict(started=started, wall_seconds=wall, cases_seconds=t_cases,
+                                              fold_curves_seconds=wall - t_cases, computed=computed,
                                               skipped=skipped, workers=workers, backend=backend, status=status))
         if plots and recs:
             from ..sweeps.plots import plot_sweep
-            made = plot_sweep(out, cfg, recs)
+            made = plot_sweep(out, cfg, recs, cusp_rows)
     except OSError as exc:
         if status != "write failed":
             log(f"casmem sweep: writing in {out} failed ({reason(exc)}); free space and rerun")
         status = "write failed"
-    return SweepResult(out, recs, computed, skipped, wall, status, made)
+    return SweepResult(out, recs, computed, skipped, wall, status, made, cusp_rows)
 
 
 def _ordered(cases, records):
@@ -336,6 +350,10 @@ def main_summary(res: SweepResult) -> str:
                  f"Ves = 1, {len(vc['outside_band_disagree'])} disagree"
                  + "".join(f"; {d['case']} (Ves {d['ves']:.3g}) is {d['classification']}"
                            for d in vc["outside_band_disagree"]))
+    for r in res.cusps:
+        lines.append(f"  fold curve C0 {r['spontaneous_curvature_per_nm']:.4g} 1/nm: {r['status']}"
+                     + (f", bistable for {r['cusp_vesiculation_number']:.4f} > Ves > "
+                        f"{r['open_boundary_vesiculation_number']:.4f}" if r["status"] == "ok" else f" ({r['message']})"))
     if res.plots:
         lines.append("  plots: " + ", ".join(p.name for p in res.plots))
     return "\n".join(lines)

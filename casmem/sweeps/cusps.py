@@ -1,0 +1,159 @@
+"""The fold curves of a sweep (sweep.fold_curves): per nonzero C0 of the grid, the fold curve,
+its cusp and the open boundary (casmem.solvers.foldcurve) on the sweep's own scaled scene;
+written to cusps.csv and cusps.json, drawn as the bistable band on phase_diagram.png.
+
+Each fold curve is seeded by a trace at a tension inside the bistable range: the sweep's
+snapthrough case of that C0 with Ves nearest START_VES if there is one (it has both folds),
+else the tension of Ves = START_VES. A failed continuation is a row with its status and
+message, never an exception.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+from ..model import config as cfgmod
+from ..model.physics import vesiculation_number
+from .plan import axis, case_config
+
+# The middle of the band measured at C0 = 0.01..0.05 (0.950 < Ves < 1.612, docs/foldcurve.md).
+START_VES = 1.25
+
+COLUMNS = ["spontaneous_curvature_per_nm", "status", "cusp_tension_pN_per_nm", "cusp_vesiculation_number",
+           "cusp_coat_area_nm2", "cusp_tip_curvature_per_nm", "open_boundary_tension_pN_per_nm",
+           "open_boundary_vesiculation_number", "open_boundary_coat_area_nm2", "start_tension_pN_per_nm",
+           "start_vesiculation_number", "seeded_by", "intervals", "points", "solves", "seconds", "message"]
+
+
+@dataclass(frozen=True)
+class CuspJob:
+    c0: float
+    tension: float           # the seed trace's tension
+    seeded_by: str
+    cfg: dict                # the scaled case config at (tension, c0)
+    hash: str
+
+
+def start_tension(cfg: dict, c0: float, recs: list) -> tuple[float, str]:
+    """(the seed tension at this C0, what chose it)."""
+    snaps = [r for r in recs if r.get("classification") == "snapthrough"
+             and r["spontaneous_curvature_per_nm"] == c0]
+    if snaps:
+        r = min(snaps, key=lambda r: abs(r["vesiculation_number"] - START_VES))
+        return float(r["tension_pN_per_nm"]), f"the snapthrough case {r['case']}"
+    k = cfg["membrane"]["bending_rigidity"]
+    return k * (c0 / (2 * START_VES)) ** 2, f"Ves = {START_VES:g} (no snapthrough case at this C0)"
+
+
+def plan_cusps(cfg: dict, recs: list) -> list[CuspJob]:
+    """One job per nonzero C0 of the grid (none unless the scan is of the coat area)."""
+    if cfg["scan"]["parameter"] != "coat.area" or cfg["load"]["type"] is not None:
+        return []
+    jobs = []
+    for c0 in axis(cfg, "spontaneous_curvature"):
+        c0 = float(c0)
+        if c0 == 0.0:
+            continue
+        t, why = start_tension(cfg, c0, recs)
+        cc = case_config(cfg, t, c0)
+        h = hashlib.sha256(json.dumps({k: v for k, v in cc.items() if k not in ("name", "output", "sweep")},
+                                      sort_keys=True).encode()).hexdigest()[:16]
+        jobs.append(CuspJob(c0, t, why, cc, h))
+    return jobs
+
+
+def run_cusp(job: CuspJob) -> dict:
+    """The fold curve of one job as a cusps.csv row plus its curve (in the worker; never raises)."""
+    from ..model.scene import Scene
+    from ..solvers.foldcurve import fold_curve
+    t0 = time.perf_counter()
+    k = job.cfg["membrane"]["bending_rigidity"]
+    row = {"spontaneous_curvature_per_nm": job.c0, "start_tension_pN_per_nm": job.tension,
+           "start_vesiculation_number": vesiculation_number(job.c0, k, job.tension), "seeded_by": job.seeded_by,
+           "intervals": job.cfg["mesh"]["intervals"], "hash": job.hash}
+    try:
+        fc = fold_curve(Scene(job.cfg))
+    except Exception as exc:          # noqa: BLE001 - recorded, the sweep goes on
+        row.update(status="failed", message=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc(limit=8),
+                   seconds=time.perf_counter() - t0, points=0, solves=0, curve=None)
+        return row
+    c = fc.cusp
+    row.update(status=fc.status, message=fc.message, points=len(fc.points), solves=fc.solves,
+               cusp_tension_pN_per_nm=None if c is None else c.tension_pN_per_nm,
+               cusp_vesiculation_number=None if c is None else c.vesiculation_number,
+               cusp_coat_area_nm2=None if c is None else c.coat_area_nm2,
+               cusp_tip_curvature_per_nm=None if c is None else c.tip_curvature_per_nm,
+               open_boundary_tension_pN_per_nm=fc.open_boundary_tension_pN_per_nm,
+               open_boundary_vesiculation_number=fc.open_boundary_vesiculation_number,
+               open_boundary_coat_area_nm2=fc.open_boundary_coat_area_nm2,
+               seconds=time.perf_counter() - t0, curve=fc.as_dict())
+    return row
+
+
+def load_cusps(out) -> list:
+    """The rows of OUT/cusps.json ([] if absent or unreadable)."""
+    try:
+        return list(json.loads((Path(out) / "cusps.json").read_text())["cusps"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+
+
+def run_cusps(cfg: dict, out, recs: list, parallel, log) -> list:
+    """Every job of the sweep, reusing the rows of an earlier run with the same job hash;
+    writes cusps.csv and cusps.json. `parallel(fn, jobs)` yields results as they finish."""
+    jobs = plan_cusps(cfg, recs)
+    old = {r.get("hash"): r for r in load_cusps(out) if r.get("status") in ("ok", "partial")}
+    rows = {j.c0: old[j.hash] for j in jobs if j.hash in old}
+    todo = [j for j in jobs if j.c0 not in rows]
+    if jobs:
+        log(f"fold curves: {len(jobs)} C0 values, {len(rows)} done earlier, {len(todo)} to compute")
+    for r in parallel(run_cusp, todo):
+        rows[r["spontaneous_curvature_per_nm"]] = r
+        log(f"fold curve C0 {r['spontaneous_curvature_per_nm']:.4g} 1/nm: {r['status']} in {r['seconds']:.1f} s "
+            f"({r['message']})")
+        write_cusps(out, [rows[j.c0] for j in jobs if j.c0 in rows])
+    done = [rows[j.c0] for j in jobs if j.c0 in rows]
+    if jobs:
+        write_cusps(out, done)
+    return done
+
+
+def write_cusps(out, rows: list) -> None:
+    from ..io.atomic import atomic_write
+    from ..io.provenance import json_default
+    out = Path(out)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n", extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: "" if r.get(k) is None else r.get(k) for k in COLUMNS})
+    atomic_write(out / "cusps.csv", buf.getvalue().encode())
+    meta = {"casmem_cusps": 1, "columns": {
+        "cusp": "the minimum of lambda0 along the fold curve: where the open-fold and closed-fold branches meet",
+        "open_boundary": "the tension where the open fold reaches the scan's last coat area (past it: open)",
+        "bistable range": "cusp_tension < lambda0 < open_boundary_tension",
+        "curve.points": "the fold curve, side closed (minima of the coat area) then open (maxima)"},
+        "cusps": rows}
+    atomic_write(out / "cusps.json", json.dumps(meta, indent=1, default=json_default).encode())
+
+
+def fold_curves_wanted(cfg: dict) -> bool:
+    try:
+        return bool(cfgmod.get(cfg, "sweep.fold_curves"))
+    except (KeyError, TypeError):
+        return False
+
+
+def band(rows: list) -> Optional[list]:
+    """[(C0, lambda0 cusp, lambda0 open boundary, Ves cusp, Ves open)] of the rows with both."""
+    out = [(r["spontaneous_curvature_per_nm"], r["cusp_tension_pN_per_nm"], r["open_boundary_tension_pN_per_nm"],
+            r["cusp_vesiculation_number"], r["open_boundary_vesiculation_number"])
+           for r in rows if r.get("cusp_tension_pN_per_nm") and r.get("open_boundary_tension_pN_per_nm")]
+    return sorted(out) or None
