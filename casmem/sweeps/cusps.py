@@ -4,8 +4,9 @@ written to cusps.csv and cusps.json, drawn as the bistable band on phase_diagram
 
 Each fold curve is seeded by a trace at a tension inside the bistable range: the sweep's
 snapthrough case of that C0 with Ves nearest START_VES if there is one (it has both folds),
-else the tension of Ves = START_VES. A failed continuation is a row with its status and
-message, never an exception.
+else the tension of Ves = START_VES. The mesh scales with the bud below the reference C0
+(`fold_curve_intervals`). A failed continuation is a row with its status and message, never
+an exception.
 """
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import csv
 import hashlib
 import io
 import json
+import math
 import time
 import traceback
 from dataclasses import dataclass
@@ -52,6 +54,20 @@ def start_tension(cfg: dict, c0: float, recs: list) -> tuple[float, str]:
     return k * (c0 / (2 * START_VES)) ** 2, f"Ves = {START_VES:g} (no snapthrough case at this C0)"
 
 
+def fold_curve_intervals(cfg: dict, c0: float) -> int:
+    """mesh.intervals for the fold curve at C0: scaled with the bud, N max(1, C_ref / |C0|), when
+    the sweep scales the scene (sweep.scale_with_c0). The mesh is not scale-aware: its coat-edge
+    width is fixed in material area, so a larger bud needs more intervals for the same accuracy.
+    Measured against the shape equations (scripts/cusp_table.py): at C0 = 0.01 1/nm, 120
+    intervals put the open-side folds 5e-7 and the open boundary 5e-6 off, 240 intervals 3e-9
+    and 5e-8; at C0 >= 0.02, 120 intervals give 1e-8 or better. Ordinary runs keep their mesh."""
+    n = int(cfg["mesh"]["intervals"])
+    c_ref = cfg["coat"]["spontaneous_curvature"]
+    if not cfg["sweep"]["scale_with_c0"] or not c_ref or abs(c0) >= abs(c_ref):
+        return n
+    return int(math.ceil(n * abs(c_ref / c0)))
+
+
 def plan_cusps(cfg: dict, recs: list) -> list[CuspJob]:
     """One job per nonzero C0 of the grid (none unless the scan is of the coat area)."""
     if cfg["scan"]["parameter"] != "coat.area" or cfg["load"]["type"] is not None:
@@ -62,7 +78,7 @@ def plan_cusps(cfg: dict, recs: list) -> list[CuspJob]:
         if c0 == 0.0:
             continue
         t, why = start_tension(cfg, c0, recs)
-        cc = case_config(cfg, t, c0)
+        cc = case_config(cfg, t, c0, {"mesh.intervals": fold_curve_intervals(cfg, c0)})
         h = hashlib.sha256(json.dumps({k: v for k, v in cc.items() if k not in ("name", "output", "sweep")},
                                       sort_keys=True).encode()).hexdigest()[:16]
         jobs.append(CuspJob(c0, t, why, cc, h))

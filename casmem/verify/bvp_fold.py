@@ -598,13 +598,15 @@ def fold_near(scene, sol, kind: str, h0: Optional[float] = None, tol: float = 1e
         return locate_fold(dim, near[0], lo, hi, kind=kind, edge=edge, tol=tol, seeds=near, kbt=scene.kbt)
 
 
-def check_fold_curve(curve, fractions: Sequence[float] = (0.35, 0.75), tol: float = 1e-9) -> list:
+def check_fold_curve(curve, fractions: Sequence[float] = (0.35, 0.75), tol: float = 1e-9,
+                     boundary: bool = False) -> list:
     """Points of a fold curve (casmem.result.FoldCurve) against the shape-equation fold locator
     (`fold_near`), `len(fractions)` per side: the curve's points nearest the tensions
     lambda_c + f (lambda_top - lambda_c), lambda_top the side's highest tension (at most the
-    start tension). Near the cusp the two folds of one tension are close in H(0), so the walk
-    step is at most 1/8 of their gap. Returns one dict per point (rel = NLP area / BVP area - 1;
-    error: why the BVP failed). Never raises."""
+    start tension); with `boundary`, also the open boundary (side "open boundary": the BVP's
+    open fold at that tension against the scan's last coat area). Near the cusp the two folds of
+    one tension are close in H(0), so the walk step is at most 1/8 of their gap. Returns one
+    dict per point (rel = NLP area / BVP area - 1; error: why the BVP failed). Never raises."""
     from ..model.scene import Scene
     if curve.cusp is None:
         return []
@@ -624,13 +626,17 @@ def check_fold_curve(curve, fractions: Sequence[float] = (0.35, 0.75), tol: floa
         picked = []
         for f in fractions:
             p = min(side, key=lambda q: abs(q.tension_pN_per_nm - (lc + f * (top - lc))))
-            if p in picked:
-                continue
-            picked.append(p)
+            if p not in picked:
+                picked.append(p)
+        if boundary and name == "open" and curve.open_boundary_tension_pN_per_nm is not None:
+            picked.append(side[-1])          # the curve's last open point is the boundary
+        for p in picked:
+            label = "open boundary" if boundary and name == "open" and p is side[-1] and \
+                curve.open_boundary_tension_pN_per_nm is not None else name
             gap = abs(p.tip_curvature_per_nm - float(np.interp(p.tension_pN_per_nm, ts[o], hs[o]))) * R0
             step = min((0.0125 if kind == "maximum" else 0.0025) * scene.dimensionless().c0, gap / 8)
             sc = scene.with_value("membrane.tension", p.tension_pN_per_nm).with_value("coat.area", p.coat_area_nm2)
-            row = {"side": name, "turn": kind, "tension_pN_per_nm": p.tension_pN_per_nm,
+            row = {"side": label, "turn": kind, "tension_pN_per_nm": p.tension_pN_per_nm,
                    "nlp_coat_area_nm2": p.coat_area_nm2, "nlp_tip_curvature_per_nm": p.tip_curvature_per_nm}
             t0 = time.perf_counter()
             try:
