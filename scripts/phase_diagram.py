@@ -62,6 +62,17 @@ def report(res, cfg, wall) -> str:
     if lowest_closed and highest_open:
         lines.append(f"closed/snapthrough down to Ves {min(lowest_closed):.3g}; open (C0 > 0) up to Ves "
                      f"{max(highest_open):.3g}")
+    if res.cusps:
+        lines += ["", "Fold curves (sweep.fold_curves; cusps.csv): the bistable range, and the sampled cases against it:", "",
+                  "| C0 (1/nm) | status | lambda0 cusp (pN/nm) | Ves cusp | open boundary lambda0 (pN/nm) | Ves | seconds |",
+                  "|---|---|---|---|---|---|---|"]
+        for u in res.cusps:
+            f = (lambda k, spec: "" if u.get(k) is None else format(u[k], spec))      # noqa: E731
+            lines.append(f"| {u['spontaneous_curvature_per_nm']:.3g} | {u['status']} | {f('cusp_tension_pN_per_nm', '.9g')} "
+                         f"| {f('cusp_vesiculation_number', '.5f')} | {f('open_boundary_tension_pN_per_nm', '.7g')} "
+                         f"| {f('open_boundary_vesiculation_number', '.5f')} | {u['seconds']:.1f} |")
+        lines.append("")
+        lines.append(band_agreement(recs, res.cusps))
     warn = [(r["case"], w) for r in recs for w in r.get("warnings", [])]
     if warn:
         lines += ["", "Warnings:"] + [f"- {n}: {w}" for n, w in warn]
@@ -69,6 +80,25 @@ def report(res, cfg, wall) -> str:
     if fails:
         lines += ["", "Failed:"] + [f"- {r['case']}: {r['error']}" for r in fails]
     return "\n".join(lines) + "\n"
+
+
+def band_agreement(recs, cusps) -> str:
+    """How many sampled cases (C0 > 0) have the class the computed band predicts at their lambda0:
+    closed below the cusp's tension, snapthrough up to the open boundary, open beyond."""
+    by = {u["spontaneous_curvature_per_nm"]: u for u in cusps if u["status"] == "ok"}
+    agree, off = 0, []
+    for r in recs:
+        u = by.get(r["spontaneous_curvature_per_nm"])
+        if u is None:
+            continue
+        t = r["tension_pN_per_nm"]
+        want = ("closed" if t < u["cusp_tension_pN_per_nm"] else
+                "snapthrough" if t < u["open_boundary_tension_pN_per_nm"] else "open")
+        if want == r["classification"]:
+            agree += 1
+        else:
+            off.append(f"{r['case']} ({r['classification']}, band says {want})")
+    return f"{agree} sampled cases agree with the computed band, {len(off)} do not" + (": " + ", ".join(off) if off else "")
 
 
 def main(argv=None) -> int:

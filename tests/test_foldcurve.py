@@ -154,3 +154,19 @@ def test_two_points_per_fold_branch_match_the_shape_equations(curve):
         assert "error" not in r and r["interior"], r
         assert abs(r["rel"]) < 1e-7, r
     assert math.isfinite(curve.open_boundary_vesiculation_number)
+
+
+def test_fold_curves_of_a_restarted_sweep_are_reused(tmp_path):
+    """cusps.json rows whose job hash matches are kept (nothing recomputed); csv and json rewritten."""
+    cfg = cfgmod.resolve(BASE, {"sweep.spontaneous_curvature.start": 0.05, "sweep.spontaneous_curvature.steps": 1})
+    (job,) = cuspmod.plan_cusps(cfg, [])
+    row = {"spontaneous_curvature_per_nm": job.c0, "hash": job.hash, "status": "ok", "message": "earlier",
+           "cusp_tension_pN_per_nm": 0.077, "open_boundary_tension_pN_per_nm": 0.22}
+    cuspmod.write_cusps(tmp_path, [row])
+
+    def never(fn, jobs):
+        assert not jobs, "a finished fold curve was recomputed"
+        return iter(())
+    rows = cuspmod.run_cusps(cfg, tmp_path, [], never, lambda s: None)
+    assert [r["message"] for r in rows] == ["earlier"]
+    assert "0.077" in (tmp_path / "cusps.csv").read_text()

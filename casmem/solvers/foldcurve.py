@@ -376,81 +376,87 @@ def fold_curve(scene: Scene, max_points: int = 150, log: Optional[Callable[[str]
         return result("failed", f"the trace at lambda0 = {lam0:.6g} pN/nm (Ves {ves(lam0):.4g}) found "
                       f"{len(folds)} of the two folds ({tr.stopped_by}): start inside the bistable range",
                       folds=tr.folds)
-    fo, fc = folds["maximum"], folds["minimum"]
-    po, pc = nearest_traced(tr.points, fo, R0), nearest_traced(tr.points, fc, R0)
-    icol = list(CONTROLS).index("collar_pinch")
+    def continued():
+        fo, fc = folds["maximum"], folds["minimum"]
+        po, pc = nearest_traced(tr.points, fo, R0), nearest_traced(tr.points, fc, R0)
+        icol = list(CONTROLS).index("collar_pinch")
 
-    # 2. closed side, the cusp, and back up the open side (collar held)
-    closed = FoldContinuation(scene, "collar_pinch", log)
-    zc = fc.held_displacement_nm / R0 if fc.held == CONTROLS["collar_pinch"] else pc.displacements[icol]
-    slope = pc.dF_dv if pc.control == "collar_pinch" else closed.tracer(lam0).dF_dv(pc.value, pc.solution, zc,
-                                                                                   "collar_pinch")[0]
-    start = None if slope is None else closed.fold_at(zc, lam0, fc.value, pc.solution, slope)
-    second = [] if start is None else closed.march(start, po.displacements[icol],
-                                                   abs(po.displacements[icol] - zc) / 30, max_points=2)
-    if len(second) < 2:
-        counters["closed_side_solves"] = closed.solves
-        return result("failed", f"no fold point next to the traced closed fold (collar mean radius "
-                      f"{zc * R0:.4f} nm held)", folds=tr.folds)
-    low = [lam0]
+        # 2. closed side, the cusp, and back up the open side (collar held)
+        closed = FoldContinuation(scene, "collar_pinch", log)
+        zc = fc.held_displacement_nm / R0 if fc.held == CONTROLS["collar_pinch"] else pc.displacements[icol]
+        slope = pc.dF_dv if pc.control == "collar_pinch" else closed.tracer(lam0).dF_dv(pc.value, pc.solution, zc,
+                                                                                       "collar_pinch")[0]
+        start = None if slope is None else closed.fold_at(zc, lam0, fc.value, pc.solution, slope)
+        second = [] if start is None else closed.march(start, po.displacements[icol],
+                                                       abs(po.displacements[icol] - zc) / 30, max_points=2)
+        if len(second) < 2:
+            counters["closed_side_solves"] = closed.solves
+            return result("failed", f"no fold point next to the traced closed fold (collar mean radius "
+                          f"{zc * R0:.4f} nm held)", folds=tr.folds)
+        low = [lam0]
 
-    def back_up(p):           # past the cusp and back at the start tension on the open side
-        low[0] = min(low[0], p.tension)
-        return low[0] < 0.99 * lam0 and p.tension > lam0
-    inner = closed.arclength(second[0], second[1], max_points=max_points, stop=back_up)
-    found = closed.cusp(inner)
-    counters["closed_side_solves"], counters["refused_steps"] = closed.solves, closed.refused
-    cusp, sides = None, ["closed"] * len(inner)
-    if found is not None:
-        c, _, probes = found
-        cusp = Cusp(tension_pN_per_nm=c["tension"], vesiculation_number=ves(c["tension"]),
-                    coat_area_nm2=c["value"], tip_curvature_per_nm=c["tip_curvature"] / R0,
-                    held_displacement_nm=c["z"] * R0, probes=probes)
-        sides = _sides(closed, inner)
-        say(f"fold curve C0 {c0:g}: cusp at lambda0 {cusp.tension_pN_per_nm:.9g} pN/nm (Ves "
-            f"{cusp.vesiculation_number:.6f}), {len(inner)} points, {closed.solves} solves")
-    # the open side beyond the start tension is step 3's (coat height held)
-    pts = [_as_point(p, side, scene, R0) for p, side in zip(inner, sides)
-           if not (side == "open" and p.tension > lam0)]
+        def back_up(p):           # past the cusp and back at the start tension on the open side
+            low[0] = min(low[0], p.tension)
+            return low[0] < 0.99 * lam0 and p.tension > lam0
+        inner = closed.arclength(second[0], second[1], max_points=max_points, stop=back_up)
+        found = closed.cusp(inner)
+        counters["closed_side_solves"], counters["refused_steps"] = closed.solves, closed.refused
+        cusp, sides = None, ["closed"] * len(inner)
+        if found is not None:
+            c, _, probes = found
+            cusp = Cusp(tension_pN_per_nm=c["tension"], vesiculation_number=ves(c["tension"]),
+                        coat_area_nm2=c["value"], tip_curvature_per_nm=c["tip_curvature"] / R0,
+                        held_displacement_nm=c["z"] * R0, probes=probes)
+            sides = _sides(closed, inner)
+            say(f"fold curve C0 {c0:g}: cusp at lambda0 {cusp.tension_pN_per_nm:.9g} pN/nm (Ves "
+                f"{cusp.vesiculation_number:.6f}), {len(inner)} points, {closed.solves} solves")
+        # the open side beyond the start tension is step 3's (coat height held)
+        pts = [_as_point(p, side, scene, R0) for p, side in zip(inner, sides)
+               if not (side == "open" and p.tension > lam0)]
 
-    # 3. the open side beyond the start tension (coat height held) to the open boundary
-    iheight = list(CONTROLS).index("coat_pull")
-    opened = FoldContinuation(scene, "coat_pull", log)
-    zo = fo.held_displacement_nm / R0 if fo.held == CONTROLS["coat_pull"] else po.displacements[iheight]
-    slope = po.dF_dv if po.control == "coat_pull" else opened.tracer(lam0).dF_dv(po.value, po.solution, zo,
-                                                                                "coat_pull")[0]
-    ostart = None if slope is None else opened.fold_at(zo, lam0, fo.value, po.solution, slope)
-    lam_open, outer = None, []
-    if ostart is not None:
-        # toward higher tension: which way of Z that is depends on the start (the coat height is
-        # not monotone between the folds), so one probe step decides
-        # (the coat height turns along this side, e.g. C0 = 0.05 1/nm near 0.2 pN/nm from a start
-        # at 0.12: arclength, not a march in Z)
-        h, probe = abs(zo - pc.displacements[iheight]) / 16, None
-        for _ in range(6):
-            for dz in (h, -h):
-                probe = opened.fold_at(zo + dz, lam0, fo.value, ostart.solution, ostart.dF_dv)
-                if probe is not None and probe.tension > lam0:
+        # 3. the open side beyond the start tension (coat height held) to the open boundary
+        iheight = list(CONTROLS).index("coat_pull")
+        opened = FoldContinuation(scene, "coat_pull", log)
+        zo = fo.held_displacement_nm / R0 if fo.held == CONTROLS["coat_pull"] else po.displacements[iheight]
+        slope = po.dF_dv if po.control == "coat_pull" else opened.tracer(lam0).dF_dv(po.value, po.solution, zo,
+                                                                                    "coat_pull")[0]
+        ostart = None if slope is None else opened.fold_at(zo, lam0, fo.value, po.solution, slope)
+        lam_open, outer = None, []
+        if ostart is not None:
+            # toward higher tension: which way of Z that is depends on the start (the coat height is
+            # not monotone between the folds), so one probe step decides
+            # (the coat height turns along this side, e.g. C0 = 0.05 1/nm near 0.2 pN/nm from a start
+            # at 0.12: arclength, not a march in Z)
+            h, probe = abs(zo - pc.displacements[iheight]) / 16, None
+            for _ in range(6):
+                for dz in (h, -h):
+                    probe = opened.fold_at(zo + dz, lam0, fo.value, ostart.solution, ostart.dF_dv)
+                    if probe is not None and probe.tension > lam0:
+                        break
+                    probe = None
+                if probe is not None:
                     break
-                probe = None
-            if probe is not None:
-                break
-            h *= 0.25
-        outer = [ostart] if probe is None else [ostart, probe] if probe.value > a_stop else \
-            opened.arclength(ostart, probe, max_points=max_points, stop=lambda p: p.value > a_stop)
-        i = next((i for i, p in enumerate(outer) if p.value > a_stop), None)
-        if i:
-            b = opened.open_boundary(outer[i - 1], outer[i], a_stop)
-            outer = outer[:i] + ([] if b is None else [b])
-            lam_open = None if b is None else b.tension
-    counters["open_side_solves"] = opened.solves
-    pts += [_as_point(p, "open", scene, R0) for p in outer]
-    if cusp is not None and lam_open is not None:
-        return result("ok", f"cusp at lambda0 {cusp.tension_pN_per_nm:.6g} pN/nm (Ves {cusp.vesiculation_number:.4f}); "
-                      f"open boundary at lambda0 {lam_open:.6g} pN/nm (Ves {ves(lam_open):.4f})",
-                      cusp, lam_open, pts, tr.folds)
-    missing = [w for w, ok in (("the cusp (the closed-fold side did not pass a minimum of lambda0)", cusp),
-                               (f"the open boundary (the open fold did not reach {a_stop:g} nm^2)", lam_open))
-               if ok is None]
-    return result("partial" if cusp is not None or lam_open is not None else "failed",
-                  "not found: " + "; ".join(missing), cusp, lam_open, pts, tr.folds)
+                h *= 0.25
+            outer = [ostart] if probe is None else [ostart, probe] if probe.value > a_stop else \
+                opened.arclength(ostart, probe, max_points=max_points, stop=lambda p: p.value > a_stop)
+            i = next((i for i, p in enumerate(outer) if p.value > a_stop), None)
+            if i:
+                b = opened.open_boundary(outer[i - 1], outer[i], a_stop)
+                outer = outer[:i] + ([] if b is None else [b])
+                lam_open = None if b is None else b.tension
+        counters["open_side_solves"] = opened.solves
+        pts += [_as_point(p, "open", scene, R0) for p in outer]
+        if cusp is not None and lam_open is not None:
+            return result("ok", f"cusp at lambda0 {cusp.tension_pN_per_nm:.6g} pN/nm (Ves {cusp.vesiculation_number:.4f}); "
+                          f"open boundary at lambda0 {lam_open:.6g} pN/nm (Ves {ves(lam_open):.4f})",
+                          cusp, lam_open, pts, tr.folds)
+        missing = [w for w, ok in (("the cusp (the closed-fold side did not pass a minimum of lambda0)", cusp),
+                                   (f"the open boundary (the open fold did not reach {a_stop:g} nm^2)", lam_open))
+                   if ok is None]
+        return result("partial" if cusp is not None or lam_open is not None else "failed",
+                      "not found: " + "; ".join(missing), cusp, lam_open, pts, tr.folds)
+
+    try:
+        return continued()
+    except Exception as exc:         # noqa: BLE001 - a failed continuation is data
+        return result("failed", f"the fold-curve continuation raised {type(exc).__name__}: {exc}", folds=tr.folds)
