@@ -211,7 +211,8 @@ class FoldCurve:
     (`open_boundary_coat_area_nm2`); past it the coat never reaches the fold (open).
     `points`: the curve, closed-fold side from the start tension down to the cusp, then the
     open-fold side up to the open boundary; `traced_folds`: the two folds of the trace at the
-    start tension that seeded it.
+    start tension that seeded it; `stats`: solves of the seed trace and of each side, refused
+    arclength steps, and `paths` (solves by path: newton, ipopt, polished, fallback_<reason>).
     """
     success: bool
     status: str

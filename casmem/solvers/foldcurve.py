@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -66,14 +67,21 @@ class FoldContinuation:
         self._tracer: Optional[tuple] = None
         self.solves = 0
         self.refused = 0          # arclength steps refused (halved)
+        self._paths = Counter()   # solves by path (newton, ipopt, fallbacks) of retired tracers
 
     def tracer(self, tension: float) -> Tracer:
         """The tracer of the scene at this tension (the NLP and its fast path are cached per
         structure, so a new tension costs only the Scene)."""
         if self._tracer is None or self._tracer[0] != tension:
+            if self._tracer is not None:
+                self._paths.update(_paths(self._tracer[1]))
             sc = self.scene.with_value("membrane.tension", tension)
             self._tracer = (tension, Tracer(sc, progress=False))
         return self._tracer[1]
+
+    def paths(self) -> Counter:
+        """Solves by path (SceneSolver.stats: newton, ipopt, polished, fallback_<reason>)."""
+        return self._paths + (_paths(self._tracer[1]) if self._tracer else Counter())
 
     def evaluate(self, z, tension, v_guess, warm: Solution, slope: float):
         """(v, solution, k, dF/dv) of the free equilibrium at held z and this tension, or None."""
@@ -303,6 +311,13 @@ class FoldContinuation:
         return best[1] if abs(best[1].value - area) <= 1e3 * rtol * area else None
 
 
+def _paths(tr: Tracer) -> Counter:
+    c = Counter()
+    for solver in [tr.free_solver] + [k.solver for k in tr.controls.values()]:
+        c.update({k: v for k, v in solver.stats.items() if not k.endswith("seconds")})
+    return c
+
+
 def nearest_traced(points, fold, R0: float):
     """The held point of a trace nearest a traced fold (by relative area and H(0))."""
     held = [p for p in points if p.control != "free"]
@@ -354,6 +369,7 @@ def fold_curve(scene: Scene, max_points: int = 150, log: Optional[Callable[[str]
     head = dict(spontaneous_curvature_per_nm=c0, intervals=scene.get("mesh.intervals"),
                 start_tension_pN_per_nm=lam0, open_boundary_coat_area_nm2=a_stop, config=scene.cfg)
     counters = {"trace_solves": 0, "closed_side_solves": 0, "open_side_solves": 0, "refused_steps": 0}
+    workers = []              # the tracer and the continuations, for the solve paths
 
     def result(status, message, cusp=None, lam_open=None, points=(), folds=()):
         return FoldCurve(success=status == "ok", status=status, message=message, cusp=cusp,
@@ -361,11 +377,15 @@ def fold_curve(scene: Scene, max_points: int = 150, log: Optional[Callable[[str]
                          open_boundary_vesiculation_number=None if lam_open is None else ves(lam_open),
                          points=tuple(points), traced_folds=tuple(folds), solves=sum(
                              v for k, v in counters.items() if k.endswith("solves")),
-                         seconds=time.perf_counter() - t0, stats=dict(counters), **head)
+                         seconds=time.perf_counter() - t0, stats=dict(counters, paths=dict(sum(
+                             (w.paths() if isinstance(w, FoldContinuation) else _paths(w) for w in workers),
+                             Counter()))), **head)
     if scene.get("scan.parameter") != "coat.area" or not c0 or scene.get("load.type") is not None:
         return result("failed", "a fold curve needs a coat-area scan with C0 != 0 and no load")
     try:
-        tr = Tracer(scene, progress=False).run()
+        tr = Tracer(scene, progress=False)
+        workers.append(tr)
+        tr.run()
     except Exception as exc:         # noqa: BLE001 - a failed trace is data
         return result("failed", f"the seed trace raised {type(exc).__name__}: {exc}")
     counters["trace_solves"] = tr.solves
@@ -383,6 +403,7 @@ def fold_curve(scene: Scene, max_points: int = 150, log: Optional[Callable[[str]
 
         # 2. closed side, the cusp, and back up the open side (collar held)
         closed = FoldContinuation(scene, "collar_pinch", log)
+        workers.append(closed)
         zc = fc.held_displacement_nm / R0 if fc.held == CONTROLS["collar_pinch"] else pc.displacements[icol]
         slope = pc.dF_dv if pc.control == "collar_pinch" else closed.tracer(lam0).dF_dv(pc.value, pc.solution, zc,
                                                                                        "collar_pinch")[0]
@@ -417,6 +438,7 @@ def fold_curve(scene: Scene, max_points: int = 150, log: Optional[Callable[[str]
         # 3. the open side beyond the start tension (coat height held) to the open boundary
         iheight = list(CONTROLS).index("coat_pull")
         opened = FoldContinuation(scene, "coat_pull", log)
+        workers.append(opened)
         zo = fo.held_displacement_nm / R0 if fo.held == CONTROLS["coat_pull"] else po.displacements[iheight]
         slope = po.dF_dv if po.control == "coat_pull" else opened.tracer(lam0).dF_dv(po.value, po.solution, zo,
                                                                                     "coat_pull")[0]
