@@ -209,8 +209,8 @@ class FoldCurve:
     range of the scene's coat scan is lambda0 between the cusp's tension and
     `open_boundary_tension_pN_per_nm`, where the open fold reaches the scan's last coat area
     (`open_boundary_coat_area_nm2`); past it the coat never reaches the fold (open).
-    `points`: the curve, closed-fold side from the start tension down to the cusp, then the
-    open-fold side up to the open boundary; `traced_folds`: the two folds of the trace at the
+    `points`: the curve in order, the closed-fold side from the open boundary's tension down to
+    the cusp, then the open-fold side up to the open boundary; `traced_folds`: the two folds of the trace at the
     start tension that seeded it; `stats`: solves of the seed trace and of each side, refused
     arclength steps, and `paths` (solves by path: newton, ipopt, polished, fallback_<reason>).
     """

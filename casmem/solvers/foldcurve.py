@@ -357,6 +357,7 @@ def fold_curve(scene: Scene, max_points: int = 150, log: Optional[Callable[[str]
        tension (or the curve cannot be continued); the cusp is the minimum of lambda0.
     3. Open-fold side beyond: from the traced open fold, holding the coat height, toward higher
        tension until the open fold reaches scan.stop, the open boundary (located there exactly).
+    4. Closed-fold side beyond the seed, up to the open boundary's tension (collar held).
     A failure at any stage is the result's status and message, never an exception.
     """
     from ..result import Cusp, FoldCurve
@@ -468,6 +469,15 @@ def fold_curve(scene: Scene, max_points: int = 150, log: Optional[Callable[[str]
                 lam_open = None if b is None else b.tension
         counters["open_side_solves"] = opened.solves
         pts += [_as_point(p, "open", scene, R0) for p in outer]
+        # 4. the closed side beyond the seed, up to the open boundary's tension (collar held), so
+        # that both sides cover the bistable range; it goes first in curve order
+        if lam_open is not None:
+            n0 = closed.solves
+            beyond = closed.arclength(second[1], second[0], max_points=max_points,
+                                      stop=lambda p: p.tension > lam_open)
+            pts = [_as_point(p, "closed", scene, R0) for p in reversed(beyond[2:])] + pts
+            counters["closed_side_solves"] += closed.solves - n0
+        counters["refused_steps"] = closed.refused + opened.refused
         if cusp is not None and lam_open is not None:
             return result("ok", f"cusp at lambda0 {cusp.tension_pN_per_nm:.6g} pN/nm (Ves {cusp.vesiculation_number:.4f}); "
                           f"open boundary at lambda0 {lam_open:.6g} pN/nm (Ves {ves(lam_open):.4f})",
