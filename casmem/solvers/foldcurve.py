@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
@@ -347,6 +347,51 @@ def _sides(fc: FoldContinuation, pts: list) -> list:
     return ["closed" if si < s_cusp else "open" for si in s]
 
 
+@dataclass
+class _CurveRun:
+    """What the stages of one fold curve share: the scene's numbers, the solve counters and the
+    workers (the seed tracer and the continuations) whose solve paths the result reports."""
+    scene: Scene
+    max_points: int
+    log: Optional[Callable[[str], None]]
+    t0: float
+    R0: float
+    c0: float
+    lam0: float
+    a_stop: float             # scan.stop: the open boundary's coat area
+    counters: dict = field(default_factory=lambda: {
+        "trace_solves": 0, "closed_side_solves": 0, "open_side_solves": 0, "refused_steps": 0})
+    workers: list = field(default_factory=list)
+
+    @classmethod
+    def start(cls, scene: Scene, max_points: int, log) -> "_CurveRun":
+        return cls(scene, max_points, log, time.perf_counter(), scene.dimensionless().R0,
+                   scene.get("coat.spontaneous_curvature"), scene.get("membrane.tension"),
+                   float(scene.get("scan.stop")))
+
+    def say(self, s: str) -> None:
+        if self.log:
+            self.log(s)
+
+    def ves(self, tension: float) -> float:
+        return vesiculation_number(self.c0, self.scene.k_bare, tension)
+
+    def result(self, status, message, cusp=None, lam_open=None, points=(), folds=()):
+        """The FoldCurve with this status, the counters so far and the workers' solve paths."""
+        from ..result import FoldCurve
+        paths = sum((w.paths() if isinstance(w, FoldContinuation) else _paths(w) for w in self.workers),
+                    Counter())
+        return FoldCurve(success=status == "ok", status=status, message=message, cusp=cusp,
+                         open_boundary_tension_pN_per_nm=lam_open,
+                         open_boundary_vesiculation_number=None if lam_open is None else self.ves(lam_open),
+                         points=tuple(points), traced_folds=tuple(folds),
+                         solves=sum(v for k, v in self.counters.items() if k.endswith("solves")),
+                         seconds=time.perf_counter() - self.t0, stats=dict(self.counters, paths=dict(paths)),
+                         spontaneous_curvature_per_nm=self.c0, intervals=self.scene.get("mesh.intervals"),
+                         start_tension_pN_per_nm=self.lam0, open_boundary_coat_area_nm2=self.a_stop,
+                         config=self.scene.cfg)
+
+
 def fold_curve(scene: Scene, max_points: int = 150, log: Optional[Callable[[str], None]] = None):
     """The fold curve of a coat-area scene (casmem.result.FoldCurve), seeded by a trace at the
     scene's own tension, which must lie in the bistable range (both folds within the scan).
@@ -360,135 +405,158 @@ def fold_curve(scene: Scene, max_points: int = 150, log: Optional[Callable[[str]
     4. Closed-fold side beyond the seed, up to the open boundary's tension (collar held).
     A failure at any stage is the result's status and message, never an exception.
     """
-    from ..result import Cusp, FoldCurve
-    t0 = time.perf_counter()
-    say = log or (lambda s: None)
-    R0 = scene.dimensionless().R0
-    c0, lam0 = scene.get("coat.spontaneous_curvature"), scene.get("membrane.tension")
-    ves = lambda t: vesiculation_number(c0, scene.k_bare, t)       # noqa: E731
-    a_stop = float(scene.get("scan.stop"))
-    head = dict(spontaneous_curvature_per_nm=c0, intervals=scene.get("mesh.intervals"),
-                start_tension_pN_per_nm=lam0, open_boundary_coat_area_nm2=a_stop, config=scene.cfg)
-    counters = {"trace_solves": 0, "closed_side_solves": 0, "open_side_solves": 0, "refused_steps": 0}
-    workers = []              # the tracer and the continuations, for the solve paths
-
-    def result(status, message, cusp=None, lam_open=None, points=(), folds=()):
-        return FoldCurve(success=status == "ok", status=status, message=message, cusp=cusp,
-                         open_boundary_tension_pN_per_nm=lam_open,
-                         open_boundary_vesiculation_number=None if lam_open is None else ves(lam_open),
-                         points=tuple(points), traced_folds=tuple(folds), solves=sum(
-                             v for k, v in counters.items() if k.endswith("solves")),
-                         seconds=time.perf_counter() - t0, stats=dict(counters, paths=dict(sum(
-                             (w.paths() if isinstance(w, FoldContinuation) else _paths(w) for w in workers),
-                             Counter()))), **head)
+    run = _CurveRun.start(scene, max_points, log)
+    c0, lam0 = run.c0, run.lam0
     if scene.get("scan.parameter") != "coat.area" or not c0 or scene.get("load.type") is not None:
-        return result("failed", "a fold curve needs a coat-area scan with C0 != 0 and no load")
+        return run.result("failed", "a fold curve needs a coat-area scan with C0 != 0 and no load")
     try:
         tr = Tracer(scene, progress=False)
-        workers.append(tr)
+        run.workers.append(tr)
         tr.run()
     except Exception as exc:         # noqa: BLE001 - a failed trace is data
-        return result("failed", f"the seed trace raised {type(exc).__name__}: {exc}")
-    counters["trace_solves"] = tr.solves
+        return run.result("failed", f"the seed trace raised {type(exc).__name__}: {exc}")
+    run.counters["trace_solves"] = tr.solves
     folds = {f.turn: f for f in tr.folds if f.kind == "traced"}
-    say(f"fold curve C0 {c0:g}: trace at lambda0 {lam0:.6g} pN/nm, {len(tr.points)} points, "
-        f"{len(tr.folds)} fold(s), {time.perf_counter() - t0:.1f} s")
+    run.say(f"fold curve C0 {c0:g}: trace at lambda0 {lam0:.6g} pN/nm, {len(tr.points)} points, "
+            f"{len(tr.folds)} fold(s), {time.perf_counter() - run.t0:.1f} s")
     if set(folds) != {"maximum", "minimum"}:
-        return result("failed", f"the trace at lambda0 = {lam0:.6g} pN/nm (Ves {ves(lam0):.4g}) found "
-                      f"{len(folds)} of the two folds ({tr.stopped_by}): start inside the bistable range",
-                      folds=tr.folds)
-    def continued():
-        fo, fc = folds["maximum"], folds["minimum"]
-        po, pc = nearest_traced(tr.points, fo, R0), nearest_traced(tr.points, fc, R0)
-        icol = list(CONTROLS).index("collar_pinch")
-
-        # 2. closed side, the cusp, and back up the open side (collar held)
-        closed = FoldContinuation(scene, "collar_pinch", log)
-        workers.append(closed)
-        zc = fc.held_displacement_nm / R0 if fc.held == CONTROLS["collar_pinch"] else pc.displacements[icol]
-        slope = pc.dF_dv if pc.control == "collar_pinch" else closed.tracer(lam0).dF_dv(pc.value, pc.solution, zc,
-                                                                                       "collar_pinch")[0]
-        start = None if slope is None else closed.fold_at(zc, lam0, fc.value, pc.solution, slope)
-        second = [] if start is None else closed.march(start, po.displacements[icol],
-                                                       abs(po.displacements[icol] - zc) / 30, max_points=2)
-        if len(second) < 2:
-            counters["closed_side_solves"] = closed.solves
-            return result("failed", f"no fold point next to the traced closed fold (collar mean radius "
-                          f"{zc * R0:.4f} nm held)", folds=tr.folds)
-        low = [lam0]
-
-        def back_up(p):           # past the cusp and back at the start tension on the open side
-            low[0] = min(low[0], p.tension)
-            return low[0] < 0.99 * lam0 and p.tension > lam0
-        inner = closed.arclength(second[0], second[1], max_points=max_points, stop=back_up)
-        found = closed.cusp(inner)
-        counters["closed_side_solves"], counters["refused_steps"] = closed.solves, closed.refused
-        cusp, sides = None, ["closed"] * len(inner)
-        if found is not None:
-            c, _, probes = found
-            cusp = Cusp(tension_pN_per_nm=c["tension"], vesiculation_number=ves(c["tension"]),
-                        coat_area_nm2=c["value"], tip_curvature_per_nm=c["tip_curvature"] / R0,
-                        held_displacement_nm=c["z"] * R0, probes=probes)
-            sides = _sides(closed, inner)
-            say(f"fold curve C0 {c0:g}: cusp at lambda0 {cusp.tension_pN_per_nm:.9g} pN/nm (Ves "
-                f"{cusp.vesiculation_number:.6f}), {len(inner)} points, {closed.solves} solves")
-        # the open side beyond the start tension is step 3's (coat height held)
-        pts = [_as_point(p, side, scene, R0) for p, side in zip(inner, sides)
-               if not (side == "open" and p.tension > lam0)]
-
-        # 3. the open side beyond the start tension (coat height held) to the open boundary
-        iheight = list(CONTROLS).index("coat_pull")
-        opened = FoldContinuation(scene, "coat_pull", log)
-        workers.append(opened)
-        zo = fo.held_displacement_nm / R0 if fo.held == CONTROLS["coat_pull"] else po.displacements[iheight]
-        slope = po.dF_dv if po.control == "coat_pull" else opened.tracer(lam0).dF_dv(po.value, po.solution, zo,
-                                                                                    "coat_pull")[0]
-        ostart = None if slope is None else opened.fold_at(zo, lam0, fo.value, po.solution, slope)
-        lam_open, outer = None, []
-        if ostart is not None:
-            # toward higher tension: which way of Z that is depends on the start (the coat height is
-            # not monotone between the folds), so one probe step decides
-            # (the coat height turns along this side, e.g. C0 = 0.05 1/nm near 0.2 pN/nm from a start
-            # at 0.12: arclength, not a march in Z)
-            h, probe = abs(zo - pc.displacements[iheight]) / 16, None
-            for _ in range(6):
-                for dz in (h, -h):
-                    probe = opened.fold_at(zo + dz, lam0, fo.value, ostart.solution, ostart.dF_dv)
-                    if probe is not None and probe.tension > lam0:
-                        break
-                    probe = None
-                if probe is not None:
-                    break
-                h *= 0.25
-            outer = [ostart] if probe is None else [ostart, probe] if probe.value > a_stop else \
-                opened.arclength(ostart, probe, max_points=max_points, stop=lambda p: p.value > a_stop)
-            i = next((i for i, p in enumerate(outer) if p.value > a_stop), None)
-            if i:
-                b = opened.open_boundary(outer[i - 1], outer[i], a_stop)
-                outer = outer[:i] + ([] if b is None else [b])
-                lam_open = None if b is None else b.tension
-        counters["open_side_solves"] = opened.solves
-        pts += [_as_point(p, "open", scene, R0) for p in outer]
-        # 4. the closed side beyond the seed, up to the open boundary's tension (collar held), so
-        # that both sides cover the bistable range; it goes first in curve order
-        if lam_open is not None:
-            n0 = closed.solves
-            beyond = closed.arclength(second[1], second[0], max_points=max_points,
-                                      stop=lambda p: p.tension > lam_open)
-            pts = [_as_point(p, "closed", scene, R0) for p in reversed(beyond[2:])] + pts
-            counters["closed_side_solves"] += closed.solves - n0
-        counters["refused_steps"] = closed.refused + opened.refused
-        if cusp is not None and lam_open is not None:
-            return result("ok", f"cusp at lambda0 {cusp.tension_pN_per_nm:.6g} pN/nm (Ves {cusp.vesiculation_number:.4f}); "
-                          f"open boundary at lambda0 {lam_open:.6g} pN/nm (Ves {ves(lam_open):.4f})",
-                          cusp, lam_open, pts, tr.folds)
-        missing = [w for w, ok in (("the cusp (the closed-fold side did not pass a minimum of lambda0)", cusp),
-                                   (f"the open boundary (the open fold did not reach {a_stop:g} nm^2)", lam_open))
-                   if ok is None]
-        return result("partial" if cusp is not None or lam_open is not None else "failed",
-                      "not found: " + "; ".join(missing), cusp, lam_open, pts, tr.folds)
-
+        return run.result("failed", f"the trace at lambda0 = {lam0:.6g} pN/nm (Ves {run.ves(lam0):.4g}) found "
+                          f"{len(folds)} of the two folds ({tr.stopped_by}): start inside the bistable range",
+                          folds=tr.folds)
     try:
-        return continued()
+        return _continued(run, tr, folds)
     except Exception as exc:         # noqa: BLE001 - a failed continuation is data
-        return result("failed", f"the fold-curve continuation raised {type(exc).__name__}: {exc}", folds=tr.folds)
+        return run.result("failed", f"the fold-curve continuation raised {type(exc).__name__}: {exc}",
+                          folds=tr.folds)
+
+
+def _continued(run: _CurveRun, tr: Tracer, folds: dict):
+    """Stages 2-4 of fold_curve from the seed trace's two traced folds."""
+    fo, fc = folds["maximum"], folds["minimum"]
+    po, pc = nearest_traced(tr.points, fo, run.R0), nearest_traced(tr.points, fc, run.R0)
+    icol = list(CONTROLS).index("collar_pinch")
+
+    # 2. closed side, the cusp, and back up the open side (collar held)
+    closed = FoldContinuation(run.scene, "collar_pinch", run.log)
+    run.workers.append(closed)
+    zc, start = _seed_fold(closed, fc, pc, run)
+    second = [] if start is None else closed.march(start, po.displacements[icol],
+                                                   abs(po.displacements[icol] - zc) / 30, max_points=2)
+    if len(second) < 2:
+        run.counters["closed_side_solves"] = closed.solves
+        return run.result("failed", f"no fold point next to the traced closed fold (collar mean radius "
+                          f"{zc * run.R0:.4f} nm held)", folds=tr.folds)
+    cusp, pts = _through_cusp(run, closed, second)
+
+    # 3. the open side beyond the start tension (coat height held) to the open boundary
+    opened = FoldContinuation(run.scene, "coat_pull", run.log)
+    run.workers.append(opened)
+    outer, lam_open = _open_side(run, opened, fo, po, pc)
+    run.counters["open_side_solves"] = opened.solves
+    pts += [_as_point(p, "open", run.scene, run.R0) for p in outer]
+    # 4. the closed side beyond the seed, up to the open boundary's tension (collar held), so
+    # that both sides cover the bistable range; it goes first in curve order
+    if lam_open is not None:
+        pts = _closed_beyond(run, closed, second, lam_open) + pts
+    run.counters["refused_steps"] = closed.refused + opened.refused
+    return _outcome(run, cusp, lam_open, pts, tr.folds)
+
+
+def _seed_fold(cont: FoldContinuation, fold, near, run: _CurveRun):
+    """(held z, fold point) at a traced fold under cont's control, at the start tension; `near`
+    is the traced held point nearest the fold, whose F slope warm-starts the fold search."""
+    ctl = cont.control
+    z = fold.held_displacement_nm / run.R0 if fold.held == CONTROLS[ctl] else \
+        near.displacements[list(CONTROLS).index(ctl)]
+    slope = near.dF_dv if near.control == ctl else cont.tracer(run.lam0).dF_dv(near.value, near.solution, z,
+                                                                               ctl)[0]
+    return z, None if slope is None else cont.fold_at(z, run.lam0, fold.value, near.solution, slope)
+
+
+def _through_cusp(run: _CurveRun, closed: FoldContinuation, second: list):
+    """Stage 2: arclength from the closed fold through the cusp until lambda0 is back at the start
+    tension; (the Cusp or None, the curve's points up to the start tension)."""
+    lam0 = run.lam0
+    low = [lam0]
+
+    def back_up(p):           # past the cusp and back at the start tension on the open side
+        low[0] = min(low[0], p.tension)
+        return low[0] < 0.99 * lam0 and p.tension > lam0
+    inner = closed.arclength(second[0], second[1], max_points=run.max_points, stop=back_up)
+    found = closed.cusp(inner)
+    run.counters["closed_side_solves"], run.counters["refused_steps"] = closed.solves, closed.refused
+    cusp, sides = None, ["closed"] * len(inner)
+    if found is not None:
+        cusp = _as_cusp(found, run)
+        sides = _sides(closed, inner)
+        run.say(f"fold curve C0 {run.c0:g}: cusp at lambda0 {cusp.tension_pN_per_nm:.9g} pN/nm (Ves "
+                f"{cusp.vesiculation_number:.6f}), {len(inner)} points, {closed.solves} solves")
+    # the open side beyond the start tension is stage 3's (coat height held)
+    return cusp, [_as_point(p, side, run.scene, run.R0) for p, side in zip(inner, sides)
+                  if not (side == "open" and p.tension > lam0)]
+
+
+def _as_cusp(found: tuple, run: _CurveRun):
+    from ..result import Cusp
+    c, _, probes = found
+    return Cusp(tension_pN_per_nm=c["tension"], vesiculation_number=run.ves(c["tension"]),
+                coat_area_nm2=c["value"], tip_curvature_per_nm=c["tip_curvature"] / run.R0,
+                held_displacement_nm=c["z"] * run.R0, probes=probes)
+
+
+def _open_side(run: _CurveRun, opened: FoldContinuation, fo, po, pc):
+    """Stage 3: from the traced open fold toward higher tension until the open fold's coat area
+    passes scan.stop; (its fold points, ending at the open boundary when found; that boundary's
+    tension or None)."""
+    a_stop = run.a_stop
+    zo, ostart = _seed_fold(opened, fo, po, run)
+    if ostart is None:
+        return [], None
+    h = abs(zo - pc.displacements[list(CONTROLS).index("coat_pull")]) / 16
+    probe = _probe_higher_tension(opened, ostart, zo, h, fo.value, run.lam0)
+    # (the coat height turns along this side, e.g. C0 = 0.05 1/nm near 0.2 pN/nm from a start
+    # at 0.12: arclength, not a march in Z)
+    outer = [ostart] if probe is None else [ostart, probe] if probe.value > a_stop else \
+        opened.arclength(ostart, probe, max_points=run.max_points, stop=lambda p: p.value > a_stop)
+    i = next((i for i, p in enumerate(outer) if p.value > a_stop), None)
+    if not i:
+        return outer, None
+    b = opened.open_boundary(outer[i - 1], outer[i], a_stop)
+    return outer[:i] + ([] if b is None else [b]), None if b is None else b.tension
+
+
+def _probe_higher_tension(opened: FoldContinuation, ostart: FoldPoint, zo: float, h: float,
+                          value: float, lam0: float) -> Optional[FoldPoint]:
+    """A fold point next to ostart at a higher tension, or None. Which way of Z that is depends
+    on the start (the coat height is not monotone between the folds), so a probe step of h in
+    each direction decides (h quartered, up to 6 times)."""
+    for _ in range(6):
+        for dz in (h, -h):
+            probe = opened.fold_at(zo + dz, lam0, value, ostart.solution, ostart.dF_dv)
+            if probe is not None and probe.tension > lam0:
+                return probe
+        h *= 0.25
+    return None
+
+
+def _closed_beyond(run: _CurveRun, closed: FoldContinuation, second: list, lam_open: float) -> list:
+    """Stage 4: the closed side from the seed toward higher tension, up to lam_open, as curve
+    points in curve order (the seed pair itself excluded: stage 2 has it)."""
+    n0 = closed.solves
+    beyond = closed.arclength(second[1], second[0], max_points=run.max_points,
+                              stop=lambda p: p.tension > lam_open)
+    run.counters["closed_side_solves"] += closed.solves - n0
+    return [_as_point(p, "closed", run.scene, run.R0) for p in reversed(beyond[2:])]
+
+
+def _outcome(run: _CurveRun, cusp, lam_open, pts: list, traced_folds):
+    """ok with both the cusp and the open boundary, partial with one, failed with neither."""
+    if cusp is not None and lam_open is not None:
+        return run.result("ok", f"cusp at lambda0 {cusp.tension_pN_per_nm:.6g} pN/nm (Ves "
+                          f"{cusp.vesiculation_number:.4f}); open boundary at lambda0 {lam_open:.6g} pN/nm "
+                          f"(Ves {run.ves(lam_open):.4f})", cusp, lam_open, pts, traced_folds)
+    missing = [w for w, ok in (("the cusp (the closed-fold side did not pass a minimum of lambda0)", cusp),
+                               (f"the open boundary (the open fold did not reach {run.a_stop:g} nm^2)", lam_open))
+               if ok is None]
+    return run.result("partial" if cusp is not None or lam_open is not None else "failed",
+                      "not found: " + "; ".join(missing), cusp, lam_open, pts, traced_folds)
