@@ -73,100 +73,125 @@ def summarize(rows: list[dict], converged: list[bool], folds: list[dict], stoppe
     folds = [dict(f, tip_curvature_jump_per_nm=_jump(f),
                   significant=(pair is not None) if f.get("kind") == "traced" else significant(f, c0))
              for f in folds]
-    n_sig = sum(f["significant"] for f in folds)
     out = {"folds": folds, "stopped_by": stopped_by, "steps": len(rows), "converged_steps": len(ok),
-           "failed_steps": len(rows) - len(ok), "status": "ok", "error": None, "warnings": [],
-           "bistable": None}
-    warn = out["warnings"]
+           "failed_steps": len(rows) - len(ok), "status": "ok", "error": None,
+           "warnings": _warnings(rows, ok, folds, pair), "bistable": None}
     if pair is not None:
-        fo, fc = pair
-        bars = [b["barrier_total_kBT"] for b in (barriers or [])]
-        out["bistable"] = {
-            "open_fold_coat_area_nm2": fo["value"], "closed_fold_coat_area_nm2": fc["value"],
-            "range_nm2": fo["value"] - fc["value"],
-            "open_fold_tip_curvature_per_nm": fo["tip_curvature_per_nm"],
-            "closed_fold_tip_curvature_per_nm": fc["tip_curvature_per_nm"],
-            "open_fold_energy_total_kBT": fo.get("energy_total_kBT"),
-            "closed_fold_energy_total_kBT": fc.get("energy_total_kBT"),
-            "landed_at_coat_area_nm2": fo.get("value_first_after_jump"),
-            "landed_tip_curvature_per_nm": fo.get("tip_curvature_after_per_nm"),
-            "barrier_total_max_kBT": max(bars) if bars else None,
-            "barrier_total_min_kBT": min(bars) if bars else None,
-            "barrier_range_nm2": [barriers[0]["value"], barriers[-1]["value"]] if barriers else None,
-            "barriers": list(barriers or []),
-        }
+        out["bistable"] = _bistable_summary(*pair, barriers)
+    if ok:
+        out["final"], out["tip_curvature_path"] = _final(ok[-1]), _tip_curvature_path(ok)
+    cls, reason = _classify(rows, converged, ok, folds, stopped_by, pair, out.get("final"))
+    if cls == "failed":
+        out["status"] = "failed"
+        out["error"] = reason
+    out["classification"], out["reason"] = cls, reason
+    return out
+
+
+def _bistable_summary(fo: dict, fc: dict, barriers: Optional[list]) -> dict:
+    """The traced bistable range between the open fold fo and the closed fold fc, with the
+    barriers across it."""
+    bars = [b["barrier_total_kBT"] for b in (barriers or [])]
+    return {
+        "open_fold_coat_area_nm2": fo["value"], "closed_fold_coat_area_nm2": fc["value"],
+        "range_nm2": fo["value"] - fc["value"],
+        "open_fold_tip_curvature_per_nm": fo["tip_curvature_per_nm"],
+        "closed_fold_tip_curvature_per_nm": fc["tip_curvature_per_nm"],
+        "open_fold_energy_total_kBT": fo.get("energy_total_kBT"),
+        "closed_fold_energy_total_kBT": fc.get("energy_total_kBT"),
+        "landed_at_coat_area_nm2": fo.get("value_first_after_jump"),
+        "landed_tip_curvature_per_nm": fo.get("tip_curvature_after_per_nm"),
+        "barrier_total_max_kBT": max(bars) if bars else None,
+        "barrier_total_min_kBT": min(bars) if bars else None,
+        "barrier_range_nm2": [barriers[0]["value"], barriers[-1]["value"]] if barriers else None,
+        "barriers": list(barriers or []),
+    }
+
+
+def _final(last: dict) -> dict:
+    """The last converged row's shape."""
+    return {"coat_area_nm2": _num(last["coat_area_nm2"]), "scan_value": _num(last["scan_value"]),
+            "neck_radius_nm": _num(last["neck_radius_nm"]),
+            "tip_curvature_per_nm": _num(last["tip_curvature_per_nm"]),
+            "tip_height_nm": _num(last["tip_height_nm"]),
+            "energy_total_kBT": _num(last["energy_total_kBT"])}
+
+
+def _tip_curvature_path(ok: list[dict]) -> dict:
+    """H(0) along the converged rows: its range and its largest change in one step."""
+    h = np.array([_num(r["tip_curvature_per_nm"]) for r in ok], float)
+    a = np.array([_num(r["coat_area_nm2"]) for r in ok], float)
+    dh = np.abs(np.diff(h))
+    big = int(np.argmax(dh)) if dh.size else None
+    return {"first": h[0], "last": h[-1], "min": float(h.min()), "max": float(h.max()),
+            "largest_step_change": None if big is None else float(dh[big]),
+            "largest_step_at_coat_area_nm2": None if big is None else [a[big], a[big + 1]]}
+
+
+def _warnings(rows: list[dict], ok: list[dict], folds: list[dict], pair) -> list[str]:
+    """What a reader of the classification should know: untraced or unpartnered folds,
+    unphysical solutions, ignored folds, failed steps."""
+    warn = []
     untraced = [f for f in folds if f.get("kind") != "traced"]
     if untraced:
         warn.append(f"{len(untraced)} fold(s) not traced (only bracketed by bisection; classified by the "
                     f"H(0) jump test)")
     if any(f.get("kind") == "traced" for f in folds) and pair is None:
         warn.append("a traced fold without its partner: no bistable range found")
-    if ok:
-        last = ok[-1]
-        out["final"] = {"coat_area_nm2": _num(last["coat_area_nm2"]), "scan_value": _num(last["scan_value"]),
-                        "neck_radius_nm": _num(last["neck_radius_nm"]),
-                        "tip_curvature_per_nm": _num(last["tip_curvature_per_nm"]),
-                        "tip_height_nm": _num(last["tip_height_nm"]),
-                        "energy_total_kBT": _num(last["energy_total_kBT"])}
-        h = np.array([_num(r["tip_curvature_per_nm"]) for r in ok], float)
-        a = np.array([_num(r["coat_area_nm2"]) for r in ok], float)
-        dh = np.abs(np.diff(h))
-        big = int(np.argmax(dh)) if dh.size else None
-        out["tip_curvature_path"] = {
-            "first": h[0], "last": h[-1], "min": float(h.min()), "max": float(h.max()),
-            "largest_step_change": None if big is None else float(dh[big]),
-            "largest_step_at_coat_area_nm2": None if big is None else [a[big], a[big + 1]]}
-        negative = [r for r in ok if (_num(r["neck_radius_nm"]) or 0.0) < 0.0]
-        if negative:
-            warn.append(f"{len(negative)} solution(s) with a negative neck radius (the meridian crosses the "
-                        f"axis: self-intersecting, unphysical), first at coat area "
-                        f"{_num(negative[0]['coat_area_nm2']):.6g} nm^2")
+    negative = [r for r in ok if (_num(r["neck_radius_nm"]) or 0.0) < 0.0]
+    if negative:
+        warn.append(f"{len(negative)} solution(s) with a negative neck radius (the meridian crosses the "
+                    f"axis: self-intersecting, unphysical), first at coat area "
+                    f"{_num(negative[0]['coat_area_nm2']):.6g} nm^2")
     ignored = [f for f in folds if not f["significant"] and f.get("kind") != "traced"]
     if ignored:
         warn.append(f"{len(ignored)} fold(s) ignored: the H(0) jump is below {SIGNIFICANT_JUMP:g} |C0| "
                     f"(a fast neck closure, not a snapthrough)")
     if len(rows) > len(ok):
         warn.append(f"{len(rows) - len(ok)} failed step(s); the scan went on from the last good solution")
+    return warn
 
+
+def _classify(rows, converged, ok, folds, stopped_by: str, pair, final: Optional[dict]):
+    """(class, reason): failures first, then a traced snapthrough, an untraced one, a closed
+    neck, else open."""
     closed = stopped_by.startswith("neck")
+    then = "; then the neck closed" if closed else "; the neck did not close"
     if not ok:
         msg = rows[0]["message"] if rows else "no steps"
-        cls, reason = "failed", f"no step converged: {msg}"
-    elif stopped_by.startswith("3 consecutive"):
-        cls, reason = "failed", (f"{stopped_by}: {rows[-1]['message']}; try more scan.steps, "
-                                 "solver.max_halvings or solver.max_iter")
-    elif pair is not None:
-        cls = "snapthrough"
-        fo, fc = pair
-        land = fo.get("value_first_after_jump")
-        reason = (f"traced folds: the open branch ends at {fo['value']:.8g} (H(0) {fo['tip_curvature_per_nm']:.4g} "
-                  f"1/nm), the closed branch begins at {fc['value']:.8g} (H(0) {fc['tip_curvature_per_nm']:.4g} "
-                  f"1/nm): bistable over {fo['value'] - fc['value']:.6g}")
-        if closed and land is not None and land < fo["value"]:
-            reason += (f"; the closed branch reaches the neck stop at {land:.6g}, inside the bistable range: the "
-                       f"snap lands on a bud already past the stop")
-        else:
-            reason += "; then the neck closed" if closed else "; the neck did not close"
-    elif n_sig:
-        cls = "snapthrough"
+        return "failed", f"no step converged: {msg}"
+    if stopped_by.startswith("3 consecutive"):
+        return "failed", (f"{stopped_by}: {rows[-1]['message']}; try more scan.steps, "
+                          "solver.max_halvings or solver.max_iter")
+    if pair is not None:
+        return "snapthrough", _traced_reason(*pair, closed, then)
+    if any(f["significant"] for f in folds):
         f = next(f for f in folds if f["significant"])
-        reason = (f"fold between {f['value_last_on_branch']:.6g} and {f['value_first_after_jump']:.6g}: "
-                  f"H(0) {f['tip_curvature_before_per_nm']:.4g} -> {f['tip_curvature_after_per_nm']:.4g} 1/nm"
-                  + ("; then the neck closed" if closed else "; the neck did not close") + " (not traced)")
-    elif closed:
-        cls, reason = "closed", stopped_by
-    elif converged[-1]:
-        cls, reason = "open", "the scan reached its last value without a neck closure or a fold"
-        neck = out["final"]["neck_radius_nm"]
+        return "snapthrough", (f"fold between {f['value_last_on_branch']:.6g} and {f['value_first_after_jump']:.6g}: "
+                               f"H(0) {f['tip_curvature_before_per_nm']:.4g} -> {f['tip_curvature_after_per_nm']:.4g}"
+                               f" 1/nm" + then + " (not traced)")
+    if closed:
+        return "closed", stopped_by
+    if converged[-1]:
+        reason = "the scan reached its last value without a neck closure or a fold"
+        neck = final["neck_radius_nm"]
         if neck is not None:
             reason += f" (an Omega bud, neck {neck:.3g} nm, not closed to the threshold)"
-    else:
-        cls, reason = "failed", f"the scan's last value did not converge: {rows[-1]['message']}"
-    if cls == "failed":
-        out["status"] = "failed"
-        out["error"] = reason
-    out["classification"], out["reason"] = cls, reason
-    return out
+        return "open", reason
+    return "failed", f"the scan's last value did not converge: {rows[-1]['message']}"
+
+
+def _traced_reason(fo: dict, fc: dict, closed: bool, then: str) -> str:
+    """The reason of a traced snapthrough: the bistable range, and whether the snap lands past
+    the neck stop."""
+    land = fo.get("value_first_after_jump")
+    reason = (f"traced folds: the open branch ends at {fo['value']:.8g} (H(0) {fo['tip_curvature_per_nm']:.4g} "
+              f"1/nm), the closed branch begins at {fc['value']:.8g} (H(0) {fc['tip_curvature_per_nm']:.4g} "
+              f"1/nm): bistable over {fo['value'] - fc['value']:.6g}")
+    if closed and land is not None and land < fo["value"]:
+        return reason + (f"; the closed branch reaches the neck stop at {land:.6g}, inside the bistable range: "
+                         f"the snap lands on a bud already past the stop")
+    return reason + then
 
 
 def ves_check(recs: list, band=VES_BAND) -> dict:
