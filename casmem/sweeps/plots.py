@@ -130,58 +130,18 @@ def cusp(out: Path, cfg: dict, recs: list, sub: str, cusps: Optional[list] = Non
     ncol = min(3, n)
     nrow = math.ceil(n / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.3 * ncol, 3.6 * nrow), squeeze=False, layout="constrained")
-    vmax = 1.0
-    panels = []
-    for c0 in c0s:
-        rs = sorted((r for r in sel if r["spontaneous_curvature_per_nm"] == c0), key=lambda r: r["tension_pN_per_nm"])
-        lo = min(min(r["scan"]["start"], r["scan"]["stop"]) for r in rs)
-        hi = max(max(r["scan"]["start"], r["scan"]["stop"]) for r in rs)
-        A = np.linspace(lo, hi, 240)
-        T = np.array([r["tension_pN_per_nm"] for r in rs])
-        Z = np.full((len(rs), A.size), np.nan)
-        for i, r in enumerate(rs):
-            try:
-                rows = read_summary(out / r["run_dir"])
-            except OSError:
-                continue
-            ok = np.array([row["status"] in ("ok", "acceptable") for row in rows], bool)
-            a, h = column(rows, "coat_area_nm2")[ok], column(rows, "tip_curvature_per_nm")[ok]
-            if a.size < 2:
-                continue
-            order = np.argsort(a, kind="stable")
-            z = np.interp(A, a[order], h[order] / c0)
-            z[(A < a.min()) | (A > a.max())] = np.nan
-            Z[i] = z
+    panels = [_cusp_panel(out, sel, c0) for c0 in c0s]
+    vmax = 1.0                 # one colour scale for all panels
+    for _, _, _, _, Z in panels:
         if np.isfinite(Z).any():
             vmax = max(vmax, float(np.nanmax(Z)))
-        panels.append((c0, rs, A, T, Z))
     mesh = None
     for ax, (c0, rs, A, T, Z) in zip(axes.flat, panels):
         mesh = ax.pcolormesh(_edges(A, False), _edges(T, True), np.ma.masked_invalid(Z),
                              cmap="viridis", vmin=0.0, vmax=vmax, shading="flat")
-        for r in rs:
-            for f in r.get("folds", []):
-                if f.get("significant"):       # a traced fold's value is the fold itself
-                    v = f["value"] if f.get("kind") == "traced" else f["value_last_on_branch"]
-                    ax.plot(v, r["tension_pN_per_nm"], "w*", ms=9, mec="k", mew=0.5)
-            fin = r.get("final") or {}
-            if r["classification"] in ("closed", "snapthrough") and fin.get("coat_area_nm2"):
-                ax.plot(fin["coat_area_nm2"], r["tension_pN_per_nm"], "k|", ms=10, mew=1.5)
-        curve = curves.get(c0)
-        if curve:
-            for side, ls in (("closed", "-"), ("open", "--")):
-                pts = [q for q in curve["points"] if q["side"] == side]
-                if pts:
-                    ax.plot([q["coat_area_nm2"] for q in pts], [q["tension_pN_per_nm"] for q in pts], "w" + ls,
-                            lw=1.2)
-            if curve.get("cusp"):
-                ax.plot(curve["cusp"]["coat_area_nm2"], curve["cusp"]["tension_pN_per_nm"], "w>", ms=7, mec="k")
-        ax.set_yscale("log")
-        ax.set_title(f"C0 = {c0:.4g} 1/nm", fontsize=9)
-        ax.set_xlabel("coat area (nm$^2$)", fontsize=8)
-        ax.set_ylabel(r"$\lambda_0$ (pN/nm)", fontsize=8)
-        ax.tick_params(labelsize=7)
-        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
+        _mark_cases(ax, rs)
+        _draw_fold_curve(ax, curves.get(c0))
+        _label_cusp_panel(ax, c0)
     for ax in list(axes.flat)[len(panels):]:
         ax.axis("off")
     if mesh is not None:
@@ -192,3 +152,62 @@ def cusp(out: Path, cfg: dict, recs: list, sub: str, cusps: Optional[list] = Non
                  + ("; white lines: computed fold curves, closed side solid, open dashed; triangle: cusp)" if curves
                     else ")"), sub)
     return save(fig, out / "cusp.png", head, sub)
+
+
+def _cusp_panel(out: Path, sel: list, c0: float):
+    """(c0, its cases by tension, the coat-area grid A, the tensions T, H(0)/C0 on T x A: NaN
+    outside each case's converged range or where its summary cannot be read)."""
+    rs = sorted((r for r in sel if r["spontaneous_curvature_per_nm"] == c0), key=lambda r: r["tension_pN_per_nm"])
+    lo = min(min(r["scan"]["start"], r["scan"]["stop"]) for r in rs)
+    hi = max(max(r["scan"]["start"], r["scan"]["stop"]) for r in rs)
+    A = np.linspace(lo, hi, 240)
+    T = np.array([r["tension_pN_per_nm"] for r in rs])
+    Z = np.full((len(rs), A.size), np.nan)
+    for i, r in enumerate(rs):
+        try:
+            rows = read_summary(out / r["run_dir"])
+        except OSError:
+            continue
+        ok = np.array([row["status"] in ("ok", "acceptable") for row in rows], bool)
+        a, h = column(rows, "coat_area_nm2")[ok], column(rows, "tip_curvature_per_nm")[ok]
+        if a.size < 2:
+            continue
+        order = np.argsort(a, kind="stable")
+        z = np.interp(A, a[order], h[order] / c0)
+        z[(A < a.min()) | (A > a.max())] = np.nan
+        Z[i] = z
+    return c0, rs, A, T, Z
+
+
+def _mark_cases(ax, rs: list) -> None:
+    """Each case's significant folds (white stars) and, for a closed neck, its final coat area."""
+    for r in rs:
+        for f in r.get("folds", []):
+            if f.get("significant"):       # a traced fold's value is the fold itself
+                v = f["value"] if f.get("kind") == "traced" else f["value_last_on_branch"]
+                ax.plot(v, r["tension_pN_per_nm"], "w*", ms=9, mec="k", mew=0.5)
+        fin = r.get("final") or {}
+        if r["classification"] in ("closed", "snapthrough") and fin.get("coat_area_nm2"):
+            ax.plot(fin["coat_area_nm2"], r["tension_pN_per_nm"], "k|", ms=10, mew=1.5)
+
+
+def _draw_fold_curve(ax, curve: Optional[dict]) -> None:
+    """The computed fold curve (closed side solid, open dashed) and its cusp, if any."""
+    if not curve:
+        return
+    for side, ls in (("closed", "-"), ("open", "--")):
+        pts = [q for q in curve["points"] if q["side"] == side]
+        if pts:
+            ax.plot([q["coat_area_nm2"] for q in pts], [q["tension_pN_per_nm"] for q in pts], "w" + ls,
+                    lw=1.2)
+    if curve.get("cusp"):
+        ax.plot(curve["cusp"]["coat_area_nm2"], curve["cusp"]["tension_pN_per_nm"], "w>", ms=7, mec="k")
+
+
+def _label_cusp_panel(ax, c0: float) -> None:
+    ax.set_yscale("log")
+    ax.set_title(f"C0 = {c0:.4g} 1/nm", fontsize=9)
+    ax.set_xlabel("coat area (nm$^2$)", fontsize=8)
+    ax.set_ylabel(r"$\lambda_0$ (pN/nm)", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
