@@ -187,6 +187,27 @@ def run_sweep(cfg: dict, out, workers: Optional[int] = None, backend: Optional[s
     workers = cfg["sweep"]["workers"] if workers is None else workers
     backend = cfg["sweep"]["backend"] if backend == "config" else backend
     prepare_dir(out)                           # OutputError before any solve
+    records, todo = _finished_records(cases, retry_failed)
+    skipped = len(records)
+    nt, nc = cfg["sweep"]["tension"]["steps"], cfg["sweep"]["spontaneous_curvature"]["steps"]
+    log(f"sweep: {len(cases)} cases ({nt} tensions x {nc} C0), {skipped} finished earlier (skipped), "
+        f"{len(todo)} to compute with {workers} worker(s), backend {backend or 'active joblib'} -> {out}")
+    t0 = time.perf_counter()
+    started = time.strftime("%Y-%m-%dT%H:%M:%S")
+    status, computed = _compute_cases(out, cases, todo, records, workers, backend, log)
+    recs = _ordered(cases, records)
+    cusp_rows, t_cases = [], time.perf_counter() - t0
+    if status == "finished":
+        cusp_rows, status = _fold_curves(cfg, out, recs, workers, backend, log)
+    wall = time.perf_counter() - t0
+    info = dict(started=started, wall_seconds=wall, cases_seconds=t_cases, fold_curves_seconds=wall - t_cases,
+                computed=computed, skipped=skipped, workers=workers, backend=backend, status=status)
+    made, status = _write_sweep(out, cfg, recs, cusp_rows, info, plots, log)
+    return SweepResult(out, recs, computed, skipped, wall, status, made, cusp_rows)
+
+
+def _finished_records(cases: list, retry_failed: bool):
+    """({name: record} of the cases finished earlier with this config, the cases to compute)."""
     records, todo = {}, []
     for c in cases:
         rec = load_record(c)
@@ -194,13 +215,13 @@ def run_sweep(cfg: dict, out, workers: Optional[int] = None, backend: Optional[s
             records[c.name] = rec
         else:
             todo.append(c)
-    skipped = len(records)
-    nt, nc = cfg["sweep"]["tension"]["steps"], cfg["sweep"]["spontaneous_curvature"]["steps"]
-    log(f"sweep: {len(cases)} cases ({nt} tensions x {nc} C0), {skipped} finished earlier (skipped), "
-        f"{len(todo)} to compute with {workers} worker(s), backend {backend or 'active joblib'} -> {out}")
-    t0 = time.perf_counter()
-    started = time.strftime("%Y-%m-%dT%H:%M:%S")
-    status, computed = "finished", 0
+    return records, todo
+
+
+def _compute_cases(out: Path, cases: list, todo: list, records: dict, workers, backend, log):
+    """Run the cases of todo into records, rewriting sweep.csv after each; (status, computed).
+    An interrupt or a failed write ends the loop with what is finished kept."""
+    computed = 0
     try:
         for rec in _parallel(todo, workers, backend):
             computed += 1
@@ -208,32 +229,37 @@ def run_sweep(cfg: dict, out, workers: Optional[int] = None, backend: Optional[s
             log(f"[{computed}/{len(todo)}] {_line(rec)}")
             write_table(out, _ordered(cases, records))
     except KeyboardInterrupt:
-        status = "interrupted"
         log(f"interrupted: {computed} case(s) finished in this run are kept; rerun to finish the rest")
+        return "interrupted", computed
     except OSError as exc:      # a full disk in a case or the table: what is written stays whole
-        status = "write failed"
         log(f"casmem sweep: writing in {out} failed ({reason(exc)}): {computed} case(s) finished in this "
             f"run are kept; free space and rerun to finish the rest")
-    recs = _ordered(cases, records)
-    cusp_rows, t_cases = [], time.perf_counter() - t0
-    if status == "finished":
-        from .cusps import fold_curves_wanted, run_cusps
-        if fold_curves_wanted(cfg):
-            try:
-                cusp_rows = run_cusps(cfg, out, recs, lambda fn, jobs: _parallel(jobs, workers, backend, fn), log)
-            except KeyboardInterrupt:
-                status = "interrupted"
-                log("interrupted in the fold curves: the cases are kept; rerun to finish the fold curves")
-            except OSError as exc:
-                status = "write failed"
-                log(f"casmem sweep: writing the fold curves in {out} failed ({reason(exc)})")
-    wall = time.perf_counter() - t0
-    made = []
+        return "write failed", computed
+    return "finished", computed
+
+
+def _fold_curves(cfg: dict, out: Path, recs: list, workers, backend, log):
+    """(the fold curves' rows when sweep.fold_curves asks for them, the sweep's status)."""
+    from .cusps import fold_curves_wanted, run_cusps
+    if not fold_curves_wanted(cfg):
+        return [], "finished"
+    try:
+        return run_cusps(cfg, out, recs, lambda fn, jobs: _parallel(jobs, workers, backend, fn), log), "finished"
+    except KeyboardInterrupt:
+        log("interrupted in the fold curves: the cases are kept; rerun to finish the fold curves")
+        return [], "interrupted"
+    except OSError as exc:
+        log(f"casmem sweep: writing the fold curves in {out} failed ({reason(exc)})")
+        return [], "write failed"
+
+
+def _write_sweep(out: Path, cfg: dict, recs: list, cusp_rows: list, info: dict, plots: bool, log):
+    """sweep.csv, sweep.json and the plots; (the plots made, the status: "write failed" if a
+    write failed)."""
+    status, made = info["status"], []
     try:
         write_table(out, recs)
-        write_provenance(out, cfg, recs, dict(started=started, wall_seconds=wall, cases_seconds=t_cases,
-                                              fold_curves_seconds=wall - t_cases, computed=computed,
-                                              skipped=skipped, workers=workers, backend=backend, status=status))
+        write_provenance(out, cfg, recs, info)
         if plots and recs:
             from ..sweeps.plots import plot_sweep
             made = plot_sweep(out, cfg, recs, cusp_rows)
@@ -241,7 +267,7 @@ def run_sweep(cfg: dict, out, workers: Optional[int] = None, backend: Optional[s
         if status != "write failed":
             log(f"casmem sweep: writing in {out} failed ({reason(exc)}); free space and rerun")
         status = "write failed"
-    return SweepResult(out, recs, computed, skipped, wall, status, made, cusp_rows)
+    return made, status
 
 
 def _ordered(cases, records):
