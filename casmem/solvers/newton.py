@@ -87,26 +87,38 @@ class StageKKT:
 
     def __init__(self, cp: CondensedProblem):
         self.cp = cp
-        N = cp.N
-        loaded = cp.load is not None
+        self.loaded = cp.load is not None
         stage_rows = np.nonzero(cp.constraint_kind != "load")[0]
+        self._order_unknowns(cp, stage_rows)
+        hess, jac = self._compile_stage_functions(cp)
+        self._band_layout(cp, stage_rows, hess, jac)
+        self._lam_edge = cp.param_slices["lam_edge"].start
+        self._q_last = None
+
+    def _order_unknowns(self, cp: CondensedProblem, stage_rows: np.ndarray) -> None:
+        """The interleaved order of u (stage by stage: its free variables, then its constraints'
+        multipliers; a load's multiplier last, the border): iz, il and u_of_z place z and lam in u."""
+        N = cp.N
         nf, ns_c = cp.free.size, stage_rows.size
         var_stage = np.minimum(cp.free // cp.stage, N)
         keys = np.concatenate([var_stage * 2.0, cp.constraint_stage[stage_rows] * 2.0 + 1.0])
         order = np.argsort(keys, kind="stable")            # u position -> index in [z_free; lam]
         self.nb = nb = nf + ns_c
-        self.n = n = nb + int(loaded)
-        self.loaded = loaded
+        self.n = n = nb + int(self.loaded)
         inv = np.empty(nb, dtype=int)
         inv[order] = np.arange(nb)
         self.iz = inv[:nf]
         self.il = np.empty(cp.ng, dtype=int)               # u index of each constraint's multiplier
         self.il[stage_rows] = inv[nf:]
-        if loaded:
+        if self.loaded:
             self.il[cp.iload] = nb
         self.u_of_z = np.full(cp.nz + 1, n)                 # z index (nz: the constant) -> u index
         self.u_of_z[cp.free] = self.iz                     # fixed variables -> n (the value 0)
 
+    def _compile_stage_functions(self, cp: CondensedProblem):
+        """Compile the mapped stage functions (blocks, residual, parameter derivative); returns
+        the (row, col) sparsity triplets of the stage Hessian and Jacobian."""
+        N, loaded = cp.N, self.loaded
         sf = cp.stage_fn
         nv, nq, nc = sf.size1_in(0), sf.size1_in(1), sf.size1_out(1)
         self.nv, self.nq, self.nc = nv, nq, nc
@@ -119,18 +131,24 @@ class StageKKT:
         rg = ca.vertcat(ca.gradient(L, v), gk, ck) if loaded else ca.vertcat(ca.gradient(L, v), gk)
         ins = [v, lam, q] + ([muL] if loaded else [])
         outs = [rg, Hs.nz[:], Js.nz[:]] + ([ca.gradient(ck, v)] if loaded else [])
-        h_r, h_c = (np.array(a) for a in Hs.sparsity().get_triplet())
-        j_r, j_c = (np.array(a) for a in Js.sparsity().get_triplet())
+        hess = tuple(np.array(a) for a in Hs.sparsity().get_triplet())
+        jac = tuple(np.array(a) for a in Js.sparsity().get_triplet())
         t0 = time.perf_counter()
         mapped = lambda f: Buffered(compile_function(f).map(N, "serial"))
         self.f_blocks = mapped(ca.Function("casmem_stage_kkt", ins, outs))
         self.f_res = mapped(ca.Function("casmem_stage_res", ins, [rg]))
         self.f_dq = mapped(ca.Function("casmem_stage_dq", ins + [dq], [ca.jtimes(rg, q, dq)]))
         self.compile_seconds = time.perf_counter() - t0
+        return hess, jac
 
+    def _band_layout(self, cp: CondensedProblem, stage_rows: np.ndarray, hess: tuple, jac: tuple) -> None:
+        """The scatter indices of the stage outputs into R and into LAPACK band storage of K,
+        and the bandwidths kl, ku (entries in the border row and column are left out)."""
+        N, nb, loaded = cp.N, self.nb, self.loaded
+        (h_r, h_c), (j_r, j_c) = hess, jac
         loc_u = self.u_of_z[cp.local_index]               # (N, nv) u index of each local variable
         self.gather_v = cp.local_index.ravel()
-        row_u = self.il[stage_rows].reshape(N, nc)
+        row_u = self.il[stage_rows].reshape(N, self.nc)
         cols = [loc_u, row_u] + ([np.full((N, 1), nb)] if loaded else [])
         self.scatter_r = np.concatenate(cols, axis=1).ravel()
         self.scatter_b = loc_u.ravel()                    # the border (load gradient) rows
@@ -147,8 +165,6 @@ class StageKKT:
         # LAPACK band storage: A[i, j] at ab[kl + ku + i - j, j]
         self.scatter_k = np.where(ok, self.kl + self.ku + i_all - j_all + j_all * self.ldab, dump)
         self.k_edge = self.kl + self.ku + self.ix_edge * self.ldab   # the edge work's -lam_e
-        self._lam_edge = cp.param_slices["lam_edge"].start
-        self._q_last = None
 
     def stage_q(self, p: np.ndarray) -> np.ndarray:
         """The stage parameters of p, flattened as the mapped functions take them (the last
