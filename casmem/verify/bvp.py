@@ -372,28 +372,10 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
         raise ValueError("edge must be 'natural' or 'paper'")
     t_start = time.perf_counter()
     s_max = math.sqrt(2.0 * dim.alpha_max)
-    ag = np.asarray(guess["alpha"], float)
-    if np.any(np.diff(ag) <= 0):
-        raise ValueError("guess['alpha'] must be increasing")
-    xg, yg, pg, hg, lg = (np.asarray(guess[k_], float) for k_ in ("x", "y", "psi", "h", "lam"))
-    if "L" in guess:
-        Lg = np.asarray(guess["L"], float)
-    else:
-        Lg = xg * xg * np.gradient(dim.k(ag) * (hg - dim.c(ag)), ag, edge_order=2)
-    s_g = np.sqrt(2.0 * ag)
     kg = bool(rigidity_gradient)
-    if not kg:
-        Lg = Lg / dim.k(ag)                      # the paper's l = L / k
-
+    s_g, states = _guess_states(dim, guess, kg)
     mesh = _initial_mesh(dim, s_g, s_eps, s_max, 97)
-    Y0 = np.vstack([np.interp(mesh, s_g, v) for v in (xg, yg, pg, hg, Lg, lg)])
-    Y0[0] = np.maximum(Y0[0], 0.5 * mesh)       # keep x > 0 near the pole
-    # parameters: the pole values; start from the guess's first point
-    P0 = np.array([hg[0], yg[0], lg[0]])
-    # a consistent start near the pole: the series
-    near = mesh < min(0.05, 0.5 * math.sqrt(2.0 * dim.alpha0))
-    if np.any(near):
-        Y0[:, near] = pole_state(mesh[near], P0[0], P0[1], P0[2], dim, series_order, kg)
+    Y0, P0 = _initial_state(dim, mesh, s_g, states, series_order, kg)
 
     def fun(s, Y, P):
         return shape_rhs(s, Y, dim, kg)
@@ -404,6 +386,43 @@ def solve_shape_bvp(dim: Dimensionless, guess: dict, edge: str = "natural", tol:
 
     res = solve_bvp(fun, bc, mesh, Y0, p=P0, tol=tol, max_nodes=max_nodes, verbose=verbose,
                     bc_tol=tol)
+    return _bvp_result(res, dim, edge, s_eps, kg, t_start)
+
+
+def _guess_states(dim: Dimensionless, guess: dict, kg: bool):
+    """(s = sqrt(2 alpha) of the guess, its states x, y, psi, h, L, lam): L from the guess or by
+    finite differences, divided by k when the dk/dalpha terms are off (the paper's l = L / k)."""
+    ag = np.asarray(guess["alpha"], float)
+    if np.any(np.diff(ag) <= 0):
+        raise ValueError("guess['alpha'] must be increasing")
+    xg, yg, pg, hg, lg = (np.asarray(guess[k_], float) for k_ in ("x", "y", "psi", "h", "lam"))
+    if "L" in guess:
+        Lg = np.asarray(guess["L"], float)
+    else:
+        Lg = xg * xg * np.gradient(dim.k(ag) * (hg - dim.c(ag)), ag, edge_order=2)
+    s_g = np.sqrt(2.0 * ag)
+    if not kg:
+        Lg = Lg / dim.k(ag)                      # the paper's l = L / k
+    return s_g, (xg, yg, pg, hg, Lg, lg)
+
+
+def _initial_state(dim: Dimensionless, mesh, s_g, states: tuple, series_order: int, kg: bool):
+    """solve_bvp's start (Y0 on the mesh, the pole parameters P0 = h0, y0, lam0): the guess
+    interpolated, with the pole series near s = 0 for a consistent start."""
+    Y0 = np.vstack([np.interp(mesh, s_g, v) for v in states])
+    Y0[0] = np.maximum(Y0[0], 0.5 * mesh)       # keep x > 0 near the pole
+    # parameters: the pole values; start from the guess's first point
+    _, yg, _, hg, _, lg = states
+    P0 = np.array([hg[0], yg[0], lg[0]])
+    near = mesh < min(0.05, 0.5 * math.sqrt(2.0 * dim.alpha0))
+    if np.any(near):
+        Y0[:, near] = pole_state(mesh[near], P0[0], P0[1], P0[2], dim, series_order, kg)
+    return Y0, P0
+
+
+def _bvp_result(res, dim: Dimensionless, edge: str, s_eps: float, kg: bool, t_start: float) -> BVPResult:
+    """The BVPResult of a solve_bvp result: states with the pole point, tip and edge values,
+    energies."""
     s_n = res.x
     Yn = res.y
     if not kg:                                   # report L = k l, as the first integral needs
