@@ -408,16 +408,37 @@ class Continuation(Driver):
         secs = 0.0
         cands = [("this step", sol)]
         if neck0 is None or neck0 > COARSE_NECK_RATIO * neck:
-            cur_v, cur = prev_v, prev
-            for t in np.linspace(prev_v, v, LANDING_SUBSTEPS + 1)[1:]:
-                st = self.advance(cur_v, cur, float(t), neck_rule=False)
-                secs += st.solution.seconds
-                if not st.solution.converged:
-                    break
-                cur_v, cur = float(t), st.solution
-            if cur_v == v and (abs(cur.neck_radius() - neck) * self.R0 > 1e-3
-                               or abs(E(cur) - E(sol)) > 1e-6 * abs(E(sol))):
-                cands.append((f"{LANDING_SUBSTEPS} sub-steps", cur))
+            other, secs = self._landing_substeps(prev_v, prev, v, sol, E)
+            if other is not None:
+                cands.append((f"{LANDING_SUBSTEPS} sub-steps", other))
+        rows, n2, secs = self._refined_landings(v, cands, E, secs)
+        keep, flags, notes = self._landing_verdict(rows, n2)
+        keep = replace(keep, seconds=sol.seconds + secs)
+        if not notes:
+            return replace(step, solution=keep)
+        msg = "; ".join(notes)
+        return replace(step, solution=replace(keep, message=f"{keep.message}; {msg}" if keep.message else msg),
+                       flag=" ".join([step.flag] + flags).strip())
+
+    def _landing_substeps(self, prev_v, prev: Solution, v, sol: Solution, E):
+        """The step retaken in LANDING_SUBSTEPS sub-steps from the last point: (its solution if
+        it reaches v on another minimum than sol (neck or energy differ), else None; seconds)."""
+        secs = 0.0
+        cur_v, cur = prev_v, prev
+        for t in np.linspace(prev_v, v, LANDING_SUBSTEPS + 1)[1:]:
+            st = self.advance(cur_v, cur, float(t), neck_rule=False)
+            secs += st.solution.seconds
+            if not st.solution.converged:
+                break
+            cur_v, cur = float(t), st.solution
+        other = cur_v == v and (abs(cur.neck_radius() - sol.neck_radius()) * self.R0 > 1e-3
+                                or abs(E(cur) - E(sol)) > 1e-6 * abs(E(sol)))
+        return (cur if other else None), secs
+
+    def _refined_landings(self, v, cands: list, E, secs: float):
+        """Each (name, solution) candidate re-solved on twice the intervals, warm-started from
+        it: (rows (not mesh converged, energy, name, solution, the refined neck as text), sorted
+        mesh-converged first then by energy; the refined intervals; secs plus the solve seconds)."""
         cfg = dict(self.scene_at(v).cfg)
         n2 = 2 * self.scene.get("mesh.intervals")
         cfg["mesh"] = dict(cfg["mesh"], intervals=n2)
@@ -433,6 +454,10 @@ class Continuation(Driver):
             on2 = f"{n_ref * self.R0:.4g} nm" if n_ref is not None else "no solution"
             rows.append((not ok, E(c), name, c, on2))
         rows.sort(key=lambda r: (r[0], r[1]))
+        return rows, n2, secs
+
+    def _landing_verdict(self, rows: list, n2: int):
+        """(the solution kept: the first row; the flags and notes for the step's record)."""
         bad, _, name, keep, on2 = rows[0]
         notes, flags = [], []
         if len(rows) > 1:
@@ -445,12 +470,7 @@ class Continuation(Driver):
             flags.append("unresolved")
             notes.append(f"not mesh converged: on {n2} intervals the neck is {on2} (here "
                          f"{keep.neck_radius() * self.R0:.4g} nm): a discrete minimum the model does not support")
-        keep = replace(keep, seconds=sol.seconds + secs)
-        if not notes:
-            return replace(step, solution=keep)
-        msg = "; ".join(notes)
-        return replace(step, solution=replace(keep, message=f"{keep.message}; {msg}" if keep.message else msg),
-                       flag=" ".join([step.flag] + flags).strip())
+        return keep, flags, notes
 
     def past_failure(self, step: Step, v) -> Step:
         """The step could not be completed even in tiny sub-steps: the branch ends (a fold)
