@@ -183,7 +183,7 @@ def breakdown_child(cfg_path, out):
     import casmem.api
     from casmem.solvers import driver as drv_mod
     from casmem.solvers.scene_solver import SceneSolver
-    from casmem.io import rundir, plots
+    from casmem.io import rundir, plotpool
     acc = {}
     depth = {"n": 0}
 
@@ -206,7 +206,9 @@ def breakdown_child(cfg_path, out):
     timed(rundir.RunWriter, "add", "writer per step")
     timed(rundir.RunWriter, "__init__", "writer set-up")
     timed(casmem.api, "_finish_writing", "final flush + plots")
-    timed(plots, "plot_run", "plots")
+    # the main process's wait for the plot worker (or its in-process fallback); the figures are
+    # rendered in the worker's processes, where timers set here would not report back
+    timed(plotpool.PlotPool, "plot", "plots")
     t_imp = time.perf_counter() - t0
     t = time.perf_counter()
     rc = cli.main(["run", cfg_path, "--out", out, "--quiet"])

@@ -1,50 +1,157 @@
-"""Plots in parallel, off the critical path: worker processes import matplotlib while the scan
-runs (on the core the single-threaded solver leaves free) and render the figures side by side
-when it ends. Falls back to plotting in-process where processes cannot be forked."""
+"""Plots in parallel, off the critical path: one worker process imports matplotlib (and draws a
+throwaway figure, so fonts, mathtext and the Agg canvas are ready) while the scan runs, on the
+core the single-threaded solver leaves free. When the scan ends it reads the run directory once
+and forks itself: the copies share its imports and the loaded run, and each renders one group
+of figures, the costliest first. Falls back to plotting in-process where processes cannot be
+forked.
+
+Why not a multiprocessing.Pool of 2 workers (as before): both workers imported matplotlib
+during the scan (2 x 0.45 s CPU on a 2-core machine, so the scan itself was slowed), each
+figure re-read the run directory, and the figures ran in their listed order (the longest,
+shapes, second)."""
 from __future__ import annotations
 
 import multiprocessing
 import os
+import pickle
 import signal
 from pathlib import Path
 
+# Serial render time of each figure (s, 110-step low-tension run), for the split into groups.
+COST = {"shapes_figure": 0.36, "energies_figure": 0.20, "profiles_figure": 0.15, "tip_figure": 0.14,
+        "force_figure": 0.05, "barrier_figure": 0.05}
+
+
+def groups(figures, n: int) -> list[list[str]]:
+    """The figures in n groups of about equal cost (longest first, each to the lightest group)."""
+    out = [[] for _ in range(max(n, 1))]
+    load = [0.0] * len(out)
+    for f in sorted(figures, key=lambda f: -COST.get(f, 0.1)):
+        i = load.index(min(load))
+        out[i].append(f)
+        load[i] += COST.get(f, 0.1)
+    return [g for g in out if g]
+
 
 def _warm() -> None:
-    """Worker start: leave Ctrl-C to the main process, and import matplotlib now."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    """matplotlib imported, and one small figure drawn and encoded (first-use costs paid)."""
+    import io
     from . import plots
-    plots.pyplot()
+    plt = plots.pyplot()
+    fig, ax = plt.subplots(figsize=(2, 2), layout="constrained")
+    ax.plot([0, 1], [0, 1], label=r"$A_\mathrm{coat}$")
+    ax.legend(fontsize=7)
+    ax.set_xlabel("r (nm)")
+    fig.suptitle("warm-up", fontsize=9)
+    fig.canvas.draw()
+    from matplotlib.image import imsave
+    imsave(io.BytesIO(), fig.canvas.buffer_rgba(), format="png")
+    plt.close(fig)
 
 
-def _render(args) -> list:
-    run_dir, figure = args
-    from .plots import plot_run
-    return plot_run(run_dir, (figure,))
+def _render(run, figures) -> list[tuple[str, str]]:
+    """(figure, path) of each figure that applies to the run."""
+    from . import plots
+    out = [(f, getattr(plots, f)(run)) for f in figures]
+    return [(f, str(p)) for f, p in out if p is not None]
+
+
+def _serve(conn, workers: int) -> None:
+    """The worker: warm up, then for each run directory received, render its figures in
+    `workers` forked copies of itself and send back the paths (or the exception)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)      # Ctrl-C belongs to the main process
+    _warm()
+    from . import plots
+    while True:
+        try:
+            run_dir = conn.recv()
+        except EOFError:
+            return
+        try:
+            run = plots._load(run_dir)
+            paths = [] if run is None else _render_forked(run, groups(plots.FIGURES, workers))
+            conn.send(("ok", paths))
+        except BaseException as exc:                  # reported to, and raised in, the main process
+            conn.send(("error", exc))
+
+
+def _render_forked(run, parts) -> list[str]:
+    """Group 0 here, the others in forked children (results back through a pipe each)."""
+    children = []
+    for part in parts[1:]:
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:                                  # child: render, report, leave without cleanup
+            code = 0
+            try:
+                out = ("ok", _render(run, part))
+            except BaseException as exc:
+                out, code = ("error", exc), 1
+            try:
+                with os.fdopen(w, "wb") as f:
+                    pickle.dump(out, f)
+            finally:
+                os._exit(code)
+        os.close(w)
+        children.append((pid, r))
+    error = None
+    try:
+        made = _render(run, parts[0])
+    except BaseException as exc:                      # still collect the children
+        made, error = [], exc
+    for pid, r in children:
+        with os.fdopen(r, "rb") as f:
+            data = f.read()
+        os.waitpid(pid, 0)
+        status, value = pickle.loads(data) if data else ("error", OSError("a plot worker died"))
+        if status == "ok":
+            made += value
+        else:
+            error = error or value
+    if error is not None:
+        raise error
+    from .plots import FIGURES
+    made.sort(key=lambda fp: FIGURES.index(fp[0]))       # in FIGURES order, as plot_run returns them
+    return [p for _, p in made]
 
 
 class PlotPool:
     """`with PlotPool() as pool: ...; paths = pool.plot(run_dir)`."""
 
     def __init__(self, workers: int = 2):
-        self.pool = None
+        self.proc = self.conn = None
+        self.workers = workers
         if (os.cpu_count() or 1) > 1 and "fork" in multiprocessing.get_all_start_methods():
             try:
-                self.pool = multiprocessing.get_context("fork").Pool(workers, initializer=_warm)
+                ctx = multiprocessing.get_context("fork")
+                self.conn, child = ctx.Pipe()
+                self.proc = ctx.Process(target=_serve, args=(child, min(workers, os.cpu_count() or 1)),
+                                        daemon=True)
+                self.proc.start()
+                child.close()
             except OSError:          # no processes here: plot in-process
-                self.pool = None
+                self.proc = self.conn = None
 
     def plot(self, run_dir) -> list[Path]:
-        from .plots import FIGURES, plot_run
-        if self.pool is None:
+        from .plots import plot_run
+        if self.proc is None:
             return plot_run(run_dir)
-        parts = self.pool.map(_render, [(str(run_dir), f) for f in FIGURES], chunksize=1)
-        return [Path(p) for part in parts for p in part]
+        self.conn.send(str(run_dir))
+        try:
+            status, value = self.conn.recv()
+        except EOFError:             # the worker died (killed?): plot here instead
+            self.close()
+            return plot_run(run_dir)
+        if status == "error":
+            raise value
+        return [Path(p) for p in value]
 
     def close(self) -> None:
-        if self.pool is not None:
-            self.pool.terminate()
-            self.pool.join()
-            self.pool = None
+        if self.proc is not None:
+            self.conn.close()
+            self.proc.terminate()    # idle, or still warming up (an interrupted scan)
+            self.proc.join()
+            self.proc = self.conn = None
 
     def __enter__(self):
         return self

@@ -117,7 +117,9 @@ class RunWriter:
     def record_plots(self, paths) -> None:
         """Remember the plots written for this run (a later fresh run removes them)."""
         self.meta["plots"] = [Path(p).name for p in paths]
-        self.flush(final=True, status=self._status)
+        # only run.json changes: summary.csv and profiles.npz were written whole (and fsynced) by the
+        # final flush that came before the plots; writing them again cost 0.1 s at the end of a run
+        self.flush(final=True, status=self._status, meta_only=True)
 
     def _load_previous(self) -> None:
         hint = f"use a new --out DIR, or drop --resume to start over in {self.dir}"
@@ -232,26 +234,30 @@ class RunWriter:
         except OSError as exc:
             raise WriteFailed(exc.errno, f"writing {self.dir / 'summary.csv'} failed: {reason(exc)}") from exc
 
-    def flush(self, final: bool = False, status: str = "running", profiles: bool = True) -> None:
-        """Rewrite summary.csv, run.json (and profiles.npz); an OSError (a full disk) becomes
-        WriteFailed, and every file keeps its last complete version."""
+    def flush(self, final: bool = False, status: str = "running", profiles: bool = True,
+              meta_only: bool = False) -> None:
+        """Rewrite summary.csv, run.json (and profiles.npz; only run.json if `meta_only`); an
+        OSError (a full disk) becomes WriteFailed, and every file keeps its last complete version."""
         try:
-            self._flush(final, status, profiles)
+            self._flush(final, status, profiles, meta_only)
         except OSError as exc:
             raise WriteFailed(exc.errno, f"writing {self.dir} failed: {reason(exc)}") from exc
         self._status, self._flushed_at = status, time.time()
 
     _status, _flushed_at = "running", 0.0
 
-    def _flush(self, final: bool, status: str, profiles: bool) -> None:
-        atomic_write(self.dir / "summary.csv", self._summary_csv().encode(), durable=final)
-        if self.profiles and (profiles or final):
+    def _flush(self, final: bool, status: str, profiles: bool, meta_only: bool = False) -> None:
+        if not meta_only:
+            atomic_write(self.dir / "summary.csv", self._summary_csv().encode(), durable=final)
+        if self.profiles and (profiles or final) and not meta_only:
             arrays = {"step": np.array([p["step"] for p in self.profiles])}
             for key in self.profiles[0]:
                 if key != "step":
                     arrays[key] = np.stack([p[key] for p in self.profiles])
             b = io.BytesIO()
-            (np.savez_compressed if final else np.savez)(b, **arrays)
+            # uncompressed, also the final one: zlib saves only 28% on these float64 arrays (3.6 -> 2.6 MB
+            # for 110 steps) and cost 0.085 s at the end of every run; np.load reads both the same
+            np.savez(b, **arrays)
             atomic_write(self.dir / "profiles.npz", b.getvalue(), durable=final)
         meta = dict(self.meta, status=status, finished=status == "finished",
                     wall_seconds=self.prior_seconds + time.time() - self.started, steps=self.steps_meta,

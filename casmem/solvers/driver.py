@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -90,6 +91,8 @@ class Progress:
         self.bar = None
         if not enabled:
             return
+        if file is None and not (sys.stderr is not None and sys.stderr.isatty()):
+            return               # tqdm would hide itself off a terminal (disable=None): skip its import (26 ms)
         try:
             from tqdm import tqdm
         except ImportError:      # progress is a nicety, never a failure

@@ -36,6 +36,8 @@ by Problem.read, the reader of the IPOPT path and of step records.
 """
 from __future__ import annotations
 
+import os
+import sys
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -43,7 +45,35 @@ from typing import Optional
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import lapack
+
+
+def _lapack():
+    """scipy's LAPACK wrappers (dgbtrf, dgbtrs) without `import scipy.linalg`, whose __init__ costs
+    ~0.15 s of start-up, none of it used here (scipy._lib's array-API shim walks numpy's lazy
+    attributes: numpy.f2py, numpy.testing, ...). This is the extension module scipy.linalg.lapack
+    re-exports, loaded by its path: the same functions (so the same results), and a later
+    `import scipy.linalg` finds this module in sys.modules. Any surprise: the ordinary import."""
+    name = "scipy.linalg._flapack"
+    if name in sys.modules:
+        return sys.modules[name]
+    try:
+        import importlib.machinery
+        import importlib.util
+        import scipy
+        base = os.path.join(scipy.__path__[0], "linalg", "_flapack")
+        path = next(base + s for s in importlib.machinery.EXTENSION_SUFFIXES if os.path.exists(base + s))
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        sys.modules[name] = mod
+        mod.dgbtrf, mod.dgbtrs                     # noqa: B018 (the two used here, or the fallback)
+        return mod
+    except Exception:
+        from scipy.linalg import lapack
+        return lapack
+
+
+lapack = _lapack()
 
 from .compiled import Buffered, compile_function
 from ..transcription.condensed import CondensedProblem
