@@ -117,3 +117,28 @@ def test_sweep_plots_carry_the_overridden_rigidity(tmp_path):
     for png in res.plots:
         t = text(png)
         assert t["Title"].startswith("tiny sweep") and "k = 400 pN nm" in t["Description"], t
+
+
+def test_plot_pool_writes_what_plot_run_writes(tmp_path):
+    """The forked plot worker (figures split in cost-balanced groups) writes the same PNGs, byte
+    for byte, as plotting in-process, and returns them in plot_run's order."""
+    from casmem.io.plotpool import PlotPool, groups
+    from casmem.io.plots import FIGURES
+    parts = groups(FIGURES, 2)
+    assert sorted(f for g in parts for f in g) == sorted(FIGURES) and parts[0][0] == "shapes_figure"
+    run = casmem.scan({**FAST, "name": "pool", "membrane": {"tension": 0.02},
+                       "scan": {"parameter": "coat.area", "start": 5000, "stop": 9000, "steps": 3}},
+                      out=tmp_path / "pool", plots=True)
+    made = {p.name: p.read_bytes() for p in run.plots}
+    for p in run.plots:
+        p.unlink()
+    again = plot_run(tmp_path / "pool")
+    assert [p.name for p in again] == [p.name for p in run.plots]
+    assert all(made[p.name] == p.read_bytes() for p in again)
+    with PlotPool() as pool:                      # a worker that raises: the error reaches the caller
+        try:
+            pool.plot(tmp_path / "no such run")
+        except OSError:
+            pass
+        else:
+            raise AssertionError("expected an OSError")

@@ -120,7 +120,6 @@ class PlotPool:
 
     def __init__(self, workers: int = 2):
         self.proc = self.conn = None
-        self.workers = workers
         if (os.cpu_count() or 1) > 1 and "fork" in multiprocessing.get_all_start_methods():
             try:
                 ctx = multiprocessing.get_context("fork")
@@ -136,10 +135,10 @@ class PlotPool:
         from .plots import plot_run
         if self.proc is None:
             return plot_run(run_dir)
-        self.conn.send(str(run_dir))
         try:
+            self.conn.send(str(run_dir))
             status, value = self.conn.recv()
-        except EOFError:             # the worker died (killed?): plot here instead
+        except (EOFError, BrokenPipeError, ConnectionResetError):   # the worker died: plot here instead
             self.close()
             return plot_run(run_dir)
         if status == "error":

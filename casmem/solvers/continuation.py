@@ -21,8 +21,11 @@ import numpy as np
 
 from .driver import Driver, Step
 from .scene_solver import SceneSolver
-from .trace import NECK_TOL_NM
 from ..model.scene import Scene
+
+# the neck stop is landed on to this (nm); defined here, not in .trace (which uses it too), so a
+# scan that never traces does not import the tracer (11 ms of start-up, compiled from source here)
+NECK_TOL_NM = 1e-4
 
 # Landing check near closure (issue 13). A step that narrows the neck by more than
 # COARSE_NECK_RATIO to below LANDING_NECK_NM (where the checks already call the bud "pinching

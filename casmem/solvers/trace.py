@@ -53,7 +53,7 @@ assert set(CONTROLS) <= set(LOADS)
 # is then mostly flat membrane, moves ~20x less than the neck and turns back on the unstable
 # branch, so the trace jumped across the closed fold and stopped (issue 14).
 BAND_AREA_C0SQ = 2000.0 * 0.02 ** 2
-NECK_TOL_NM = 1e-4   # the neck stop is landed on to this (nm)
+from .continuation import NECK_TOL_NM   # noqa: E402 (the neck stop is landed on to this, nm)
 
 
 class Control:
