@@ -1,8 +1,8 @@
 """The snapthrough folds of coat growth at intermediate tension from the shape equations.
 
 Scene: the defaults of `casmem config` at lambda0 = 0.02 pN/nm (C0 = 0.02 1/nm, k = 320 pN nm,
-gamma = 20, 400 nm patch). The shape BVP (casmem.bvp, scipy solve_bvp) is solved with the tip
-curvature H(0) prescribed and the coat area unknown (casmem.bvp_fold), the paper's bvp4c
+gamma = 20, 400 nm patch). The shape BVP (casmem.verify.bvp, scipy solve_bvp) is solved with the tip
+curvature H(0) prescribed and the coat area unknown (casmem.verify.bvp_fold), the paper's bvp4c
 procedure, independently of the collocation NLP (which only provides the first guess, at
 20,000 nm^2 of coat). H(0) is walked up the S-curve; the open-branch fold is the maximum of
 A(H(0)), the closed-branch fold the next minimum. Both folds are located (bounded Brent) with
@@ -185,8 +185,8 @@ def main(argv=None):
                   "bending_rigidity_pN_nm": sc.k_bare, "edge_sharpness": dim.gamma,
                   "patch_radius_nm": sc.get("membrane.patch_radius"),
                   "vesiculation_number": vesiculation_number(0.02, sc.k_bare, 0.02)},
-        "method": ("shape BVP (casmem.bvp equations, scipy solve_bvp) with H(0) prescribed and the "
-                   "coat area an unknown parameter (casmem.bvp_fold); folds = extrema of A(H(0)) "
+        "method": ("shape BVP (casmem.verify.bvp equations, scipy solve_bvp) with H(0) prescribed and the "
+                   "coat area an unknown parameter (casmem.verify.bvp_fold); folds = extrema of A(H(0)) "
                    "by bounded Brent; first guess from the casmem NLP at 20,000 nm^2"),
         "edge_conditions": {"natural": "lambda(edge) = lambda0 + k H_edge^2",
                             "paper": "lambda(edge) = lambda0"},

@@ -8,7 +8,7 @@ and at most 0.6 of the patch area), at the neck-stop solution, and at every step
 each solution is judged by independent signals:
 
   kkt     IPOPT's final max(inf_pr, inf_du)                              ok if <= KKT_MAX
-  fi      first-integral (vertical force balance) residual |F| (casmem.bvp, L by finite
+  fi      first-integral (vertical force balance) residual |F| (casmem.verify.bvp, L by finite
           differences of the collocation values) outside the coat-edge band (5 tanh widths
           and at least two intervals each side: F is a pointwise derivative quantity, which
           no mesh resolves inside a sharp edge), relative to the largest of its terms over
@@ -21,7 +21,7 @@ each solution is judged by independent signals:
           twice the intervals (warm-started from it, so the branch is the same); floors
           5% of C0, 1 nm, 1 kBT                                            ok if <= MESH_MAX
   bvp     (a subsample) |H(0) - H_bvp(0)| / |H_bvp(0)| against scipy solve_bvp on the
-          paper's shape equations with the natural edge (casmem.bvp), tol 1e-6   ok if <= BVP_MAX
+          paper's shape equations with the natural edge (casmem.verify.bvp), tol 1e-6   ok if <= BVP_MAX
 
 Classes: failed (IPOPT did not converge, or the continuation never reached the target),
 flagged (converged but a signal is over its threshold, or only 'acceptable'), ok (converged

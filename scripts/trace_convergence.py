@@ -1,4 +1,4 @@
-"""Mesh convergence and run time of the traced snapthrough folds (casmem.trace).
+"""Mesh convergence and run time of the traced snapthrough folds (casmem.solvers.trace).
 
 Traces the S-curve at 0.02 pN/nm, C0 = 0.02 1/nm from a 15,000 nm^2 coat to the 5 nm neck at
 several mesh sizes and writes results/trace/convergence.csv plus a table on stdout: both

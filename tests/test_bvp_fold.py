@@ -1,5 +1,5 @@
 """The shape BVP with H(0) prescribed and the coat area unknown (casmem.bvp_fold) against the
-fixed-area shape BVP (casmem.bvp) and, in the slow test, the snapthrough folds against the
+fixed-area shape BVP (casmem.verify.bvp) and, in the slow test, the snapthrough folds against the
 energy-minimizer branch tracer (casmem.trace). No number is copied from casmem's output: the
 truths are the fixed-area solve (a different unknown set of the same equations) and the
 tracer (a different formulation: constrained energy minimization by collocation + IPOPT)."""

@@ -1,6 +1,6 @@
 """`casmem check`: NLP against the shape-equation BVP, and external meridians against casmem.
 
-Truths used here: the BVP (casmem.bvp, an independent solver), the natural edge condition
+Truths used here: the BVP (casmem.verify.bvp, an independent solver), the natural edge condition
 lambda(edge) = lambda0 + k H_edge^2 (a derived property), a sphere (closed-form curvature, area,
 energy, and the pressure that balances it), and a casmem solution on another mesh as the
 external meridian (its difference is the discretization error, not zero by construction).

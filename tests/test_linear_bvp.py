@@ -1,5 +1,5 @@
 """Independent checks: the small-slope closed form (casmem.linear) and the shape-equation BVP
-(casmem.bvp). Every truth here is computed independently of the code under test:
+(casmem.verify.bvp). Every truth here is computed independently of the code under test:
 a direct finite-difference minimization of the small-slope energy, power-law scaling of the
 nonlinear error, the Taylor sensitivity of the linear solution, and the structure of the ODE."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The collocation NLP against the independent solvers: the shape-equation BVP (casmem.bvp,
+"""The collocation NLP against the independent solvers: the shape-equation BVP (casmem.verify.bvp,
 scipy solve_bvp) and the small-slope closed form (casmem.linear). No number here is copied
 from casmem's own output: every truth is one of those solvers (or a power law)."""
 from __future__ import annotations

@@ -83,7 +83,7 @@ SCHEMA: dict[str, Key] = {
     "solver.max_halvings": Key(int, 6, 0, 30, doc="step halvings before a step is recorded as failed"),
     "solver.jump_threshold": Key(float, 0.05, 0.0, None, open_lo=True, doc="relative change in tip curvature/height that triggers the fold test"),
     "output.dir": Key(str, None, nullable=True, doc="null: results/<name>"),
-    # casmem sweep: a grid of (lambda0, C0) cases, each the config's scan (casmem/sweep.py)
+    # casmem sweep: a grid of (lambda0, C0) cases, each the config's scan (casmem/sweeps)
     "sweep.tension.start": Key(float, 1e-4, 0.0, 10.0, open_lo=True, doc="first edge tension lambda0 (pN/nm)"),
     "sweep.tension.stop": Key(float, 1.0, 0.0, 10.0, open_lo=True, doc="last edge tension (pN/nm)"),
     "sweep.tension.steps": Key(int, 7, 1, 1000, doc="number of tensions, both ends included"),

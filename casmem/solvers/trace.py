@@ -22,7 +22,7 @@ equilibrium (F = 0) is stable when the stiffness d^2E*/dZc^2 = -dF/dZc is positi
 KKT sensitivity, one sparse linear solve; central differences as the fallback) (the
 constrained minimum itself being a minimum in every other direction, which IPOPT's
 inertia correction ensures). The stiffness changes sign exactly where v(Zc) turns, at the
-folds. `casmem.stability.free_inertia` checks the labels independently.
+folds. `casmem.solvers.stability.free_inertia` checks the labels independently.
 """
 from __future__ import annotations
 

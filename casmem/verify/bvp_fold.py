@@ -7,11 +7,11 @@ past the closed fold: at 0.02 pN/nm, dA/dH(0) grows without bound near H(0) = 0.
 (A ~ 17,650 nm^2, 0.00036 1/nm past the fold), and at H(0) = 0.02776 a second solution with
 A = 17,973 nm^2 exists besides the closed-branch one at 17,453 nm^2. The
 paper located the folds with bvp4c by swapping roles: H(0) is prescribed and the coat area is
-an unknown. This module does exactly that with the shape BVP of `casmem.bvp`, independently
+an unknown. This module does exactly that with the shape BVP of `casmem.verify.bvp`, independently
 of the collocation NLP:
 
 * `solve_area_for_tip_curvature(dim, guess, h0)`: the same six first-order equations in
-  s = sqrt(2 alpha), the same pole series and edge conditions as `casmem.bvp.solve_shape_bvp`,
+  s = sqrt(2 alpha), the same pole series and edge conditions as `casmem.verify.bvp.solve_shape_bvp`,
   but h(0) = h0 is given and the solve_bvp unknown parameters are (y0, l0, alpha0) instead of
   (h0, y0, l0). The count of boundary conditions is unchanged (6 at the pole from the series,
   3 at the edge; 6 states + 3 parameters). Everything that depends on the coat area is
@@ -19,7 +19,7 @@ of the collocation NLP:
   gamma), k(alpha), their derivatives in the ODE, the Taylor coefficients of c and k at the
   pole in the series, and c, k at the edge in the natural edge condition. All of them go
   through one `Dimensionless` rebuilt with that alpha0 (`dataclasses.replace`), so they are
-  consistent by construction with `casmem.bvp`.
+  consistent by construction with `casmem.verify.bvp`.
 * `locate_fold(dim, guess, h0_lo, h0_hi)`: the extremum of A(h0) on a bracket by bounded
   Brent (scipy minimize_scalar), every solve warm-started from the nearest solved h0.
 * `walk_tip_curvature(dim, guess, h0_values)`: step h0 along the branch (to find brackets).
@@ -30,7 +30,7 @@ the unknown alpha0 then fails (solve_bvp inserts nodes at the old edge until max
 solve_bvp therefore works in a computational coordinate sigma (`EdgeMap`) in which the coat
 edge stays where the guess had it, at sigma0 = sqrt(2 alpha0_guess): s = sigma + D b(sigma),
 D = sqrt(2 alpha0) - sigma0, with a smooth bump b (b(sigma0) = 1, b'(sigma0) = 0, b = 0 at
-the patch edge, O(sigma^2) at the pole). The equations are casmem.bvp's times ds/dsigma.
+the patch edge, O(sigma^2) at the pole). The equations are casmem.verify.bvp's times ds/dsigma.
 A guess at another coat area is thereby also moved to the predicted alpha0 consistently.
 
 Meshes along a walk. solve_bvp only inserts nodes, so the guess's mesh is thinned, and
@@ -98,7 +98,7 @@ def guess_from_result(r, alpha=None) -> dict:
     BVPResult or an AreaResult: its own nodes, or (alpha given, increasing, from 0 or more)
     the solution's interpolant at those material areas.
 
-    Resampling matters when the guess goes to casmem.bvp.solve_shape_bvp: that merges the
+    Resampling matters when the guess goes to casmem.verify.bvp.solve_shape_bvp: that merges the
     guess's nodes with its own grid and drops only pairs closer than 1e-9, and nodes of a
     solve_bvp mesh moved by the edge map land 1e-9..1e-6 from such grid nodes, which makes
     solve_bvp's mesh explode (see `_merged_mesh`).
@@ -184,7 +184,7 @@ class EdgeMap:
 
 
 class SolutionInS:
-    """solve_bvp's solution (a function of sigma) as a function of s, like casmem.bvp's sol."""
+    """solve_bvp's solution (a function of sigma) as a function of s, like casmem.verify.bvp's sol."""
 
     def __init__(self, sol, emap: EdgeMap, alpha0: float):
         self.sol_sigma, self.emap, self.alpha0 = sol, emap, alpha0
@@ -194,8 +194,8 @@ class SolutionInS:
 
 
 def _energies_sigma(sol, sig_nodes, emap, dim, s_a, h0, x_edge):
-    """casmem.bvp.energies_from_solution, integrated in sigma (ds = s'(sigma) dsigma) by
-    casmem.bvp's quadrature (5-point Gauss-Legendre per interval)."""
+    """casmem.verify.bvp.energies_from_solution, integrated in sigma (ds = s'(sigma) dsigma) by
+    casmem.verify.bvp's quadrature (5-point Gauss-Legendre per interval)."""
     def integral(f):
         """int f(s, Y) ds = int f(s(sigma), Y) s'(sigma) dsigma."""
         def in_sigma(sig, Y):
@@ -205,7 +205,7 @@ def _energies_sigma(sol, sig_nodes, emap, dim, s_a, h0, x_edge):
 
 
 def _merged_mesh(dim, s_guess, s_eps, s_max, band_nodes=97, uniform_nodes=200, min_gap=1e-5):
-    """The guess's nodes, plus casmem.bvp's coat-edge band and a uniform grid where the guess's
+    """The guess's nodes, plus casmem.verify.bvp's coat-edge band and a uniform grid where the guess's
     mesh is coarser than they are (a node of theirs is added only if it is farther than half
     their own spacing from every guess node), with nearly coincident nodes removed.
 
@@ -244,7 +244,7 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
                                  max_nodes: int = 200000, mesh_nodes: int = 1500, s_eps: float = 1e-3,
                                  series_order: int = 3, verbose: int = 0,
                                  rigidity_gradient: bool = True) -> AreaResult:
-    """The shape BVP of `casmem.bvp` with h(0) = h0 prescribed and the coat area unknown.
+    """The shape BVP of `casmem.verify.bvp` with h(0) = h0 prescribed and the coat area unknown.
 
     dim: the scene (its alpha0 is only the default start for the coat area); guess: dict of
     arrays over the material area (alpha increasing up to alpha_max; x, y, psi, h, lam;
@@ -256,9 +256,9 @@ def solve_area_for_tip_curvature(dim: Dimensionless, guess: dict, h0: float, edg
 
     solve_bvp works in the coordinate sigma of `EdgeMap` (reference: the guess's alpha0), in
     which the coat edge does not move with the unknown alpha0; the equations are those of
-    casmem.bvp (shape_rhs, pole_series) times ds/dsigma. The pole conditions are imposed at
+    casmem.verify.bvp (shape_rhs, pole_series) times ds/dsigma. The pole conditions are imposed at
     sigma = s_eps, i.e. at s = s(s_eps; alpha0) (= s_eps to O(s_eps^2 |D|)). The returned arrays
-    are over alpha = s^2 / 2 as in casmem.bvp; bvp.sol takes s.
+    are over alpha = s^2 / 2 as in casmem.verify.bvp; bvp.sol takes s.
     rigidity_gradient=False: the paper's listed equations (casmem.verify.bvp.shape_rhs), without
     the dk/dalpha terms.
     """

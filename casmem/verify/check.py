@@ -1,8 +1,8 @@
 """`casmem check`: casmem's solutions against the shape equations, and (with --external, by
-casmem.meridian) external meridians against casmem.
+casmem.verify.meridian) external meridians against casmem.
 
 Solutions (of a run directory, or of a config solved here) are re-solved with the paper's shape
-equations (casmem.bvp, scipy solve_bvp) warm-started from each one; the row reports the
+equations (casmem.verify.bvp, scipy solve_bvp) warm-started from each one; the row reports the
 NLP - BVP differences (H(0), z(0), edge radius, energies, the tension field) and the vertical
 force-balance (first-integral) residual of the NLP solution itself. Each solution is judged
 against the BVP of its own edge condition, the scene's membrane.edge_condition: natural,
@@ -221,7 +221,7 @@ def solution_at(scene, at=None):
 
 # ============================================================================ NLP vs BVP
 def first_integral_terms(alpha, x, psi, h, lam, dim):
-    """(F, scale): the vertical force balance F of casmem.bvp.first_integral_residual and the
+    """(F, scale): the vertical force balance F of casmem.verify.bvp.first_integral_residual and the
     force scale, max over the meridian of |x sin psi (lam + k (h - c)^2)|
     + |k (h - c) sin psi (2 x h - sin psi)| + |p x^2 / 2| (what the moment term L cos psi
     balances; |F| / scale is 0 for an equilibrium, ~1 for a shape far from one).
@@ -289,7 +289,7 @@ def check_item(item: Item, edge=None, tol=BVP_TOL, max_nodes=BVP_MAX_NODES) -> d
         return row
     if scene.get("load.type") is not None:
         row.update(verdict="unchecked", bvp_status="unsupported",
-                   message=f"casmem.bvp has no {scene.get('load.type')} load; check the unloaded scene")
+                   message=f"casmem.verify.bvp has no {scene.get('load.type')} load; check the unloaded scene")
         return row
     dim = scene.dimensionless()
     guess = guess_from_solution(sol)

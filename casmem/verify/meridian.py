@@ -597,7 +597,7 @@ def _force_terms(f, pressure):
 
 
 def weak_force_balance(fields, T, R0, pressure, dense, width=WINDOW_NM, npts=48) -> dict:
-    """The vertical force balance F (casmem.bvp.first_integral_residual) averaged over windows.
+    """The vertical force balance F (casmem.verify.bvp.first_integral_residual) averaged over windows.
 
     F = L cos psi + rest with L = x d[k (h - c)]/ds~ (s~ = s / R0): pointwise it needs the third
     derivative of the curve, which a reconstruction cannot give near the coat edge (there

@@ -1,5 +1,5 @@
 """What both halves of `casmem check` share: the input error and the report files (check.csv
-and check.json, with provenance). casmem.check and casmem.meridian import from here, never the
+and check.json, with provenance). casmem.verify.check and casmem.verify.meridian import from here, never the
 other way round.
 """
 from __future__ import annotations
