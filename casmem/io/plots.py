@@ -554,8 +554,8 @@ def tip_figure(run: _Run) -> Path:
     uc = UNSTABLE if run.traced else STABLE
     branch_lines(a1, run, run.x, run.col("tip_curvature_per_nm"), color=STABLE, ucolor=uc,
                  label="stable" if run.traced else "H(0)", ulabel="unstable")
+    mark_folds(a1, run, "tip_curvature_per_nm")      # before the C0 line fixes the limits
     _c0_reference(a1, run)
-    mark_folds(a1, run, "tip_curvature_per_nm")
     a1.set_ylabel("tip mean curvature H(0) (1/nm)")
     a1.legend(fontsize=7)
     branch_lines(a2, run, run.x, run.col("tip_height_nm"), color=STABLE, ucolor=uc)
