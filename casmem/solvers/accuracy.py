@@ -3,7 +3,8 @@
 Estimate (every summary row, column h0_error_estimate): the same step re-solved on the mesh
 with every interval halved (2N intervals, the same degree, each interval split at its arc-length
 midpoint; the same NLP parameters otherwise: coat, load target, edge work), from the spline
-transfer of the solution, by the Newton corrector (IPOPT if it cannot):
+transfer of the solution, by the Newton corrector (retried once allowing a larger first growth
+of the residual, then IPOPT if it cannot):
 
     est = |H_N(0) / H_2N(0) - 1|.
 
@@ -30,10 +31,17 @@ from ..transcription.nlp import problem_for
 from ..transcription.solution import Solution
 
 METHOD = ("|H_N(0) / H_2N(0) - 1|: the step re-solved on its mesh with every interval halved "
-          "(2N x degree, same NLP parameters), Newton from the spline transfer (IPOPT if it "
+          "(2N x degree, same NLP parameters), Newton from the spline transfer (a looser retry, then IPOPT if it "
           "cannot); computed on the first two, jump and stop rows and on new meshes, then at gaps doubling up to "
           "solver.error_every steps while consecutive estimates agree within a factor 2 (else "
           "every step); the rows between carry the last estimate (steps[].h0_error_from_step)")
+
+
+# The Newton corrector's tries on the refined mesh, (first_growth, max_iter): the transfer of a
+# closing neck's solution (the 5 nm stop row of configs/coat-growth-low-tension.yaml) grows the
+# max-norm residual ~100x in its first steps and then converges quadratically (9 iterations,
+# 6 ms), where IPOPT took 11 iterations and 47 ms on the 2N mesh.
+NEWTON_TRIES = ((10.0, 10), (1e3, 20))
 
 
 def refined_nodes(sol: Solution) -> np.ndarray:
@@ -66,11 +74,14 @@ def refined_tip_curvature(sol: Solution, ipopt_options: Optional[dict] = None) -
         p2[prob2.param_slices[name]] = nodes2 if name == "alpha_nodes" else sol.p[sl]
     start = warmstart.transfer(prob2, sol, nodes2)
     nk = newton_for(st2)
-    res = nk.correct(nk.pack(*nk.cp.from_original(*start, p2)), p2, first_growth=10.0, max_iter=10)
-    if res.converged:
-        z, _ = nk.unpack(res.u)
-        if nk.cp.bounds_ok(z):
-            return nk.cp.tip_curvature(z)
+    u0 = nk.pack(*nk.cp.from_original(*start, p2))
+    for growth, iters in NEWTON_TRIES:
+        res = nk.correct(u0, p2, first_growth=growth, max_iter=iters)
+        if res.converged:
+            z, _ = nk.unpack(res.u)
+            if nk.cp.bounds_ok(z):
+                return nk.cp.tip_curvature(z)
+            break
     from .scene_solver import ipopt_for
     fine = ipopt_for(st2, dict(ipopt_options or {})).solve(p2, *start)
     return fine.tip_curvature if fine.converged else None
