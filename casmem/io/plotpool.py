@@ -18,7 +18,8 @@ import signal
 from pathlib import Path
 
 # Serial render time of each figure (s, 110-step low-tension run), for the split into groups.
-COST = {"shapes_figure": 0.36, "energies_figure": 0.20, "profiles_figure": 0.15, "tip_figure": 0.14,
+# (plots.fixed_layout instead of constrained layout: 0.42, 0.22, 0.16, 0.18 s before)
+COST = {"shapes_figure": 0.27, "energies_figure": 0.16, "profiles_figure": 0.13, "tip_figure": 0.12,
         "force_figure": 0.05, "barrier_figure": 0.05}
 
 

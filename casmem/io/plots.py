@@ -195,20 +195,88 @@ def title(fig, name: str, what: str, sub: str) -> str:
 
 
 def save(fig, path: Path, head: str, sub: str, curves=()) -> Path:
-    """Write a PNG (the layout engine sizes the margins) whose metadata carry the title, the subtitle and, for
+    """Write a PNG (fixed_layout sized its margins) whose metadata carry the title, the subtitle and, for
     the shape figures, the labels of the shapes shown ("Curves", one per line)."""
     meta = {"Title": plain(head), "Description": plain(sub)}
     if curves:
         meta["Curves"] = "\n".join(plain(c) for c in curves)
     # What fig.savefig(path, dpi=DPI, metadata=meta) writes, byte for byte, with one draw instead of
-    # two: savefig runs the layout engine in a draw of its own before the drawing it encodes (0.05-0.1 s
-    # a figure here). One Agg draw at DPI lays out and renders; imsave encodes it as savefig's PNG does.
+    # two: savefig runs a layout engine in a draw of its own before the drawing it encodes (0.05-0.1 s
+    # a figure here, when the figures used constrained layout). One Agg draw at DPI lays out and renders; imsave encodes it as savefig's PNG does.
     from matplotlib.image import imsave
     fig.set_dpi(DPI)
     fig.canvas.draw()
     imsave(path, fig.canvas.buffer_rgba(), format="png", origin="upper", dpi=DPI, metadata=meta)
     pyplot().close(fig)
     return path
+
+
+def fixed_layout(fig, axes, legend=None, pad: float = 0.08) -> None:
+    """Margins sized for the figure's texts, measured once, instead of a layout engine.
+
+    matplotlib's constrained layout measures every Axes' tight bbox twice (each measure
+    re-runs the tick locators and lays out every tick label) before the draw does it again: ~60 %
+    of a figure's render time here. This measures each text once (the suptitle, the Axes'
+    titles, axis labels and tick labels, a figure legend below) and sets subplots_adjust from
+    them: the outer margins and the gaps between rows and columns are the largest decoration
+    on that side plus `pad` inches, like the engine's pads. axes: the grid of Axes (a 2-D array)."""
+    fig.set_dpi(DPI)
+    r = fig.canvas.get_renderer()
+    px = 1.0 / DPI
+    nrow, ncol = axes.shape
+    W, H = fig.get_size_inches()
+
+    def ext(t):
+        if t is None or not t.get_visible() or not t.get_text():
+            return 0.0, 0.0
+        bb = t.get_window_extent(r)
+        return bb.width * px, bb.height * px
+
+    def ticks(axis):
+        """(largest width, largest height) of the visible tick labels, with the tick and its pad."""
+        labs = [ext(t) for t in axis.get_ticklabels()]
+        if not labs:
+            return 0.0, 0.0
+        tick = axis.get_major_ticks()[0]
+        room = (max(tick.get_tick_padding(), 0.0) + tick.get_pad()) / 72.0
+        return max(w for w, _ in labs) + room, max(h for _, h in labs) + room
+
+    def label(axis, i):
+        e = ext(axis.label)
+        return e[i] + axis.labelpad / 72.0 if e[i] else 0.0
+
+    left = [0.0] * ncol       # the decorations on each column's left, each row's top and bottom
+    top = [0.0] * nrow
+    bottom = [0.0] * nrow
+    right = 0.0
+    for (i, j), ax in np.ndenumerate(axes):
+        if ax not in fig.axes:
+            continue
+        left[j] = max(left[j], ticks(ax.yaxis)[0] + label(ax.yaxis, 0))
+        bottom[i] = max(bottom[i], ticks(ax.xaxis)[1] + label(ax.xaxis, 1))
+        th = ext(ax.title)[1]
+        top[i] = max(top[i], th + 6.0 / 72.0 if th else 0.0)     # the title and its pad (6 pt)
+        if j == ncol - 1:    # the last x tick label may reach past the right edge (half of it)
+            labs = ax.xaxis.get_ticklabels()
+            right = max(right, 0.5 * ext(labs[-1])[0] if labs else 0.0)
+    sup = ext(fig._suptitle)[1]
+    leg = legend.get_window_extent(r).height * px if legend is not None else 0.0
+    L = pad + left[0]
+    R = max(pad, right + 0.03)
+    T = pad + sup + (pad if sup else 0.0) + top[0]
+    B = pad + bottom[-1] + (leg + pad if leg else 0.0)
+    w_gap = max(left[1:], default=0.0) + pad
+    h_gap = max((bottom[i] + top[i + 1] for i in range(nrow - 1)), default=0.0) + pad
+    cell_w = (W - L - R - (ncol - 1) * w_gap) / ncol
+    cell_h = (H - T - B - (nrow - 1) * h_gap) / nrow
+    fig.subplots_adjust(left=L / W, right=1 - R / W, bottom=B / H, top=1 - T / H,
+                        wspace=w_gap / cell_w if ncol > 1 else 0.0,
+                        hspace=h_gap / cell_h if nrow > 1 else 0.0)
+    if legend is not None:   # just under the axes, as the engine placed it
+        legend.set_bbox_to_anchor((0.5, pad / H), transform=fig.transFigure)
+    if fig._suptitle is not None:
+        fig._suptitle.set_y(1 - pad / H)
+        fig._suptitle.set_verticalalignment("top")
 
 
 # ---------------------------------------------------------------- the run, read back
@@ -437,7 +505,7 @@ def crop(run: _Run, picks: list[int]):
 
 
 def _legend_below(fig, handles, labels, ncols=3):
-    fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=7, frameon=False)
+    return fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=7, frameon=False)
 
 
 def _style_handles(run: _Run, picks, color="0.3"):
@@ -478,7 +546,7 @@ def profiles_figure(run: _Run) -> Optional[Path]:
     W = 7.0
     rows = int(np.ceil((len(picks) + 2) / 3))          # the legend's rows under the axes
     fig, ax = plt.subplots(figsize=(W, (W - 0.9) * (zhi - zlo) / (2 * R) + 1.2 + 0.2 * rows),
-                           layout="compressed")
+                           )
     cmap = plt.get_cmap("viridis")
     for n, i in enumerate(picks):
         _draw_shape(ax, run, i, color=cmap(0.88 * n / max(len(picks) - 1, 1)), lw=1.1, label=shape_label(run, i))
@@ -489,8 +557,9 @@ def profiles_figure(run: _Run) -> Optional[Path]:
     ax.set_ylabel("z (nm)")
     h, lab = ax.get_legend_handles_labels()
     h2, lab2 = _style_handles(run, picks)
-    _legend_below(fig, h + h2, lab + lab2, ncols=3)
+    leg = _legend_below(fig, h + h2, lab + lab2, ncols=3)
     head = title(fig, run.name, "meridians across the scan", run.sub)
+    fixed_layout(fig, np.array([[ax]]), leg)
     return save(fig, run.dir / "profiles.png", head, run.sub, lab)
 
 
@@ -506,7 +575,7 @@ def shapes_figure(run: _Run) -> Optional[Path]:
     ncol = min(len(picks), 4 if aspect > 0.3 else 2)
     nrow = int(np.ceil(len(picks) / ncol))
     W = 10.0
-    fig, axes = plt.subplots(nrow, ncol, sharex=True, sharey=True, squeeze=False, layout="compressed",
+    fig, axes = plt.subplots(nrow, ncol, sharex=True, sharey=True, squeeze=False,
                              figsize=(W, nrow * ((W - 0.8) / ncol * aspect + 0.36) + 0.9))
     for n, (ax, i) in enumerate(zip(axes.flat, picks)):
         _draw_shape(ax, run, i)
@@ -524,8 +593,9 @@ def shapes_figure(run: _Run) -> Optional[Path]:
         low.set_xlabel("r (nm)", fontsize=8)
     axes[0, 0].set_xlim(-R, R)
     axes[0, 0].set_ylim(*zl)
-    _legend_below(fig, *_style_handles(run, picks, color=None), ncols=4)
+    leg = _legend_below(fig, *_style_handles(run, picks, color=None), ncols=4)
     head = title(fig, run.name, "shape evolution", run.sub)
+    fixed_layout(fig, axes, leg)
     return save(fig, run.dir / "shapes.png", head, run.sub, [shape_label(run, i) for i in picks])
 
 
@@ -549,8 +619,7 @@ def _c0_reference(ax, run: _Run):
 def tip_figure(run: _Run) -> Path:
     """H(0) and z(0) over the scan, folds circled, jumps dotted; the coat's C0 for reference."""
     plt = pyplot()
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.4, 6.2), sharex=True, height_ratios=(1.6, 1),
-                                 layout="constrained")
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.4, 6.2), sharex=True, height_ratios=(1.6, 1))
     uc = UNSTABLE if run.traced else STABLE
     branch_lines(a1, run, run.x, run.col("tip_curvature_per_nm"), color=STABLE, ucolor=uc,
                  label="stable" if run.traced else "H(0)", ulabel="unstable")
@@ -564,6 +633,7 @@ def tip_figure(run: _Run) -> Path:
     a2.set_xlabel(run.xlabel)
     run.logx(a2)
     head = title(fig, run.name, "tip curvature and height", run.sub)
+    fixed_layout(fig, np.array([[a1], [a2]]))
     return save(fig, run.dir / "tip_curvature.png", head, run.sub)
 
 
@@ -585,7 +655,7 @@ def force_figure(run: _Run) -> Optional[Path]:
                   ("energy_total_kBT", "minimized energy E (k$_B$T)", "k"),
                   ("energy_bending_H2_kBT", r"$\int k H^2 dA$ (k$_B$T)", "tab:purple")]
     fig, axes = plt.subplots(3, len(against), figsize=(4.4 * len(against) + 0.8, 7.6), sharex="col",
-                             squeeze=False, layout="constrained")
+                             squeeze=False)
     for j, (key, xlab) in enumerate(against):
         xv = run.col(key)
         for i, (ykey, ylab, c) in enumerate(quantities):
@@ -601,13 +671,14 @@ def force_figure(run: _Run) -> Optional[Path]:
     axes[0, 0].legend(fontsize=7)
     sense = "squeezes the collar" if LOADS[load["type"]].coordinate == "x" else "pulls the bud deeper (-z)"
     head = title(fig, run.name, f"load (F > 0 {sense}; {ENERGY_NOTE})", run.sub)
+    fixed_layout(fig, axes)
     return save(fig, run.dir / "force.png", head, run.sub)
 
 
 def energies_figure(run: _Run) -> Path:
     """Two panels: the minimized energy with its terms, and the paper's int k H^2 dA."""
     plt = pyplot()
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.6, 6.8), sharex=True, layout="constrained")
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.6, 6.8), sharex=True)
     terms = [("energy_total_kBT", "k", r"total E (energy_total)", 2.0),
              ("energy_helfrich_kBT", "tab:blue", r"bending $\int k(H-C)^2 dA$ (energy_helfrich)", 1.2),
              ("energy_tension_kBT", "tab:orange", r"tension $\lambda_0(A - \pi R_\mathrm{edge}^2)$", 1.2)]
@@ -634,6 +705,7 @@ def energies_figure(run: _Run) -> Path:
     a2.set_xlabel(run.xlabel)
     run.logx(a2)
     head = title(fig, run.name, f"energies ({ENERGY_NOTE})", run.sub)
+    fixed_layout(fig, np.array([[a1], [a2]]))
     return save(fig, run.dir / "energies.png", head, run.sub)
 
 
@@ -646,7 +718,8 @@ def barrier_figure(run: _Run) -> Optional[Path]:
     plt = pyplot()
     v = np.array([b["value"] for b in barriers])
     get = lambda k: np.array([np.nan if b.get(k) is None else b[k] for b in barriers], float)
-    fig, axes = plt.subplots(1, 3, figsize=(12.5, 4.0), layout="constrained")
+    fig, axes = plt.subplots(1, 3, figsize=(12.5, 4.0), squeeze=False)
+    axes = axes[0]
     branches = (("open", STABLE, "-"), ("unstable", UNSTABLE, "--"), ("closed", "tab:green", "-"))
     for ax, key, ttl in ((axes[0], "total", "minimized energy E of each branch"),
                          (axes[2], "bending_H2", r"$\int k H^2 dA$ of each branch (the paper's comparison)")):
@@ -667,6 +740,7 @@ def barrier_figure(run: _Run) -> Optional[Path]:
         ax.tick_params(labelsize=7)
     h, lab = axes[0].get_legend_handles_labels()
     h1, lab1 = axes[1].get_legend_handles_labels()
-    _legend_below(fig, h + h1[:2], lab + lab1[:2], ncols=6)
+    leg = _legend_below(fig, h + h1[:2], lab + lab1[:2], ncols=6)
     head = title(fig, run.name, f"the bistable range ({ENERGY_NOTE})", run.sub)
+    fixed_layout(fig, axes[None, :], leg)
     return save(fig, run.dir / "barrier.png", head, run.sub)
