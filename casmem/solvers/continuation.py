@@ -277,7 +277,12 @@ class Continuation(Driver):
         return distance(sol_lo, sol_hi, self.c0) > 0.5 * d0
 
     def locate_fold(self, lo, sol_lo: Solution, hi, sol_hi: Solution, max_bisect: int = 16):
-        """Bisect [lo, hi]; return (is_fold, lo, sol_lo, hi, sol_hi)."""
+        """Bisect [lo, hi]; return (is_fold, lo, sol_lo, hi, sol_hi).
+
+        A jump inside the bracket keeps the change across it at least the jump's size, so once
+        the change has shrunk to 0.3 d0 (a smooth change, as `persists` tells) the answer is
+        no fold: the bisection stops there (the low-tension scene's first step, 500 -> 760
+        nm^2, took all 16 bisections, ~35 ms, to say so)."""
         d0 = distance(sol_lo, sol_hi, self.c0)
         tol = abs(hi - lo) * 2.0 ** -max_bisect
         while abs(hi - lo) > tol:
@@ -289,6 +294,8 @@ class Continuation(Driver):
                 lo, sol_lo = mid, s
             else:
                 hi, sol_hi = mid, s
+            if distance(sol_lo, sol_hi, self.c0) <= 0.3 * d0:
+                return False, lo, sol_lo, hi, sol_hi
         d_end = distance(sol_lo, sol_hi, self.c0)
         return d_end > 0.5 * d0, lo, sol_lo, hi, sol_hi
 

@@ -72,8 +72,18 @@ class Solution:
         """Radius where the meridian, having turned back (psi > pi/2), turns out again.
 
         The minimum of x after psi first exceeds pi/2, refined on the collocation
-        polynomials; None when psi never exceeds pi/2 (an open U-shaped bud).
+        polynomials; None when psi never exceeds pi/2 (an open U-shaped bud). Computed once per
+        Solution (the scan asks 8 times a step: checks, the neck rule, rows, results).
         """
+        try:
+            return self.__dict__["_neck_radius"]
+        except KeyError:
+            pass
+        n = self._neck_radius()
+        self.__dict__["_neck_radius"] = n       # (frozen: the instance dict directly, as cached_property does)
+        return n
+
+    def _neck_radius(self) -> Optional[float]:
         back = np.nonzero(self.psi > np.pi / 2)[0]
         if back.size == 0:
             return None
