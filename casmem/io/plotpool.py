@@ -39,11 +39,12 @@ def _warm() -> None:
     import io
     from . import plots
     plt = plots.pyplot()
-    fig, ax = plt.subplots(figsize=(2, 2), layout="constrained")
-    ax.plot([0, 1], [0, 1], label=r"$A_\mathrm{coat}$")
-    ax.legend(fontsize=7)
-    ax.set_xlabel("r (nm)")
+    fig, ax = plt.subplots(figsize=(2, 2), squeeze=False)
+    ax[0, 0].plot([0, 1], [0, 1], label=r"$A_\mathrm{coat}$")
+    ax[0, 0].legend(fontsize=7)
+    ax[0, 0].set_xlabel("r (nm)")
     fig.suptitle("warm-up", fontsize=9)
+    plots.fixed_layout(fig, ax)         # the figures' own layout path
     fig.canvas.draw()
     from matplotlib.image import imsave
     imsave(io.BytesIO(), fig.canvas.buffer_rgba(), format="png")
