@@ -232,8 +232,10 @@ def fixed_layout(fig, axes, legend=None, pad: float = 0.08) -> None:
         bb = t.get_window_extent(r)
         return bb.width * px, bb.height * px
 
-    def ticks(axis):
+    def ticks(axis, on):
         """(largest width, largest height) of the visible tick labels, with the tick and its pad."""
+        if not axis.get_tick_params().get(on, True):    # labels off (a shared axis): nothing to lay out
+            return 0.0, 0.0
         labs = [ext(t) for t in axis.get_ticklabels()]
         if not labs:
             return 0.0, 0.0
@@ -252,8 +254,8 @@ def fixed_layout(fig, axes, legend=None, pad: float = 0.08) -> None:
     for (i, j), ax in np.ndenumerate(axes):
         if ax not in fig.axes:
             continue
-        left[j] = max(left[j], ticks(ax.yaxis)[0] + label(ax.yaxis, 0))
-        bottom[i] = max(bottom[i], ticks(ax.xaxis)[1] + label(ax.xaxis, 1))
+        left[j] = max(left[j], ticks(ax.yaxis, "labelleft")[0] + label(ax.yaxis, 0))
+        bottom[i] = max(bottom[i], ticks(ax.xaxis, "labelbottom")[1] + label(ax.xaxis, 1))
         th = ext(ax.title)[1]
         top[i] = max(top[i], th + 6.0 / 72.0 if th else 0.0)     # the title and its pad (6 pt)
         if j == ncol - 1:    # the last x tick label may reach past the right edge (half of it)
