@@ -43,13 +43,14 @@ def solve(config, set: Optional[dict] = None) -> Equilibrium:
     """One equilibrium: at the scan's first value if the config scans, else at its values."""
     from .solvers.scene_solver import SceneSolver
     from .solvers.accuracy import fit_mesh
-    sc, _ = fit_mesh(scene(config, set))       # solver.accuracy: the mesh that meets it here
+    sc, _, sol = fit_mesh(scene(config, set))  # solver.accuracy: the mesh that meets it here
     par = sc.get("scan.parameter")
     value = None
     if par is not None:
         value = float(sc.get("scan.start"))
         sc = sc.with_value(par, value)
-    sol = SceneSolver(sc).solve(sc)
+    if sol is None:                              # (fit_mesh's own solve of this scene, if any)
+        sol = SceneSolver(sc).solve(sc)
     return Equilibrium.from_solution(sc, sol, 0, value)
 
 
@@ -76,7 +77,7 @@ def scan(config, set: Optional[dict] = None, out=None, *, resume: bool = False, 
 def _scan(sc, out, resume, progress, pool, notice) -> Run:
     from .solvers import driver_class
     from .solvers.accuracy import fit_mesh
-    sc, fitted = fit_mesh(sc)                 # solver.accuracy: the mesh that meets it here
+    sc, fitted, _ = fit_mesh(sc)              # solver.accuracy: the mesh that meets it here
     if fitted and notice is not None:
         notice(f"note: {fitted}")
     writer = None
@@ -102,20 +103,21 @@ def _scan(sc, out, resume, progress, pool, notice) -> Run:
         status = "stopped"
     if status in ("finished", "stopped") and not any(s.solution.converged for s in drv.steps):
         status = "no solution"
+    from .solvers.accuracy import accuracy_note
+    rows = list(writer.rows) if writer is not None else [drv.record(k, st)[0] for k, st in enumerate(drv.steps)]
+    missed = accuracy_note(sc, rows)
     made = []
     if writer is not None and status != "write failed":
         try:
-            _finish_writing(writer, drv, status, out, pool)
+            _finish_writing(writer, drv, status, out, pool, missed)
             made = writer.meta.get("plots", [])
         except WriteFailed as exc:
             status, failure = "write failed", f"{exc.strerror}; free space, then continue with --resume"
-    return _run(sc, drv, writer, out, status, time.perf_counter() - t0, made, failure)
+    return _run(sc, drv, rows, writer, out, status, time.perf_counter() - t0, made, failure, missed)
 
 
-def _finish_writing(writer, drv, status, out, pool) -> None:
-    """The final run.json (and the plots, unless nothing converged)."""
-    from .solvers.accuracy import accuracy_note
-    missed = accuracy_note(drv.scene, writer.rows)
+def _finish_writing(writer, drv, status, out, pool, missed) -> None:
+    """The final run.json (and the plots, unless nothing converged); `missed`: the accuracy note."""
     if missed:
         writer.events.append(missed)
     if drv.stopped_by:
@@ -129,17 +131,10 @@ def _finish_writing(writer, drv, status, out, pool) -> None:
         writer.record_plots(paths)
 
 
-def _run(sc, drv, writer, out, status, wall, plots, failure="") -> Run:
-    steps = drv.steps
-    if writer is not None:
-        rows = list(writer.rows)
-    else:
-        rows = [drv.record(k, st)[0] for k, st in enumerate(steps)]
+def _run(sc, drv, rows, writer, out, status, wall, plots, failure="", missed=None) -> Run:
     eqs = [Equilibrium.from_solution(st.scene, st.solution, k, st.value, st.flag, st.branch)
-           for k, st in enumerate(steps)]
+           for k, st in enumerate(drv.steps)]
     n_ok = sum(e.success for e in eqs)
-    from .solvers.accuracy import accuracy_note
-    missed = accuracy_note(sc, rows)
     message = (f"{n_ok}/{len(eqs)} solutions converged" + (f"; stopped: {drv.stopped_by}" if drv.stopped_by else "")
                + (f"; {failure}" if failure else "") + (f"; {missed}" if missed else ""))
     from .result import SUCCESS

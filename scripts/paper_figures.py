@@ -328,6 +328,16 @@ def shape_row(ctx, axes, run: RunData, picks, letters, texts, R, zl):
         shape_axes(ax, R, zl, letter, text)
 
 
+def tension_rows(ctx, ax, hi: RunData, ph, lo: RunData, pl, what, R, zl) -> float:
+    """The paper's two rows of profiles: (C) 0.2 pN/nm at picks ph, (D-F) 0.002 pN/nm at pl, the
+    last with its neck; `what(run, i)` labels a panel by its scan value. Returns that neck (nm)."""
+    neck = lo.col("neck_radius_nm")[pl[-1]]
+    shape_row(ctx, ax[0], hi, ph, ["C", None, None], [r"$\lambda_0$ = 0.2 pN/nm, " + what(hi, i) for i in ph], R, zl)
+    shape_row(ctx, ax[1], lo, pl, "DEF", [r"$\lambda_0$ = 0.002 pN/nm, " + what(lo, i) for i in pl[:2]]
+              + [r"$\lambda_0$ = 0.002 pN/nm, " + what(lo, pl[2]) + f", neck {neck:.1f} nm"], R, zl)
+    return neck
+
+
 def fig_tensionComp(ctx: Ctx):
     """Profiles as the coat grows: (C) 0.2 pN/nm stays flat, (D-F) 0.002 pN/nm closes."""
     hi, lo = ctx.run("high"), ctx.run("low")
@@ -336,10 +346,7 @@ def fig_tensionComp(ctx: Ctx):
     R, zl = extent([(hi, i) for i in ph] + [(lo, i) for i in pl])
     fig, ax = shape_grid(2, 3, R, zl)
     area = lambda run, i: f"$A_\\mathrm{{coat}}$ = {fmt_area(run.col('coat_area_nm2')[i])} nm$^2$"
-    shape_row(ctx, ax[0], hi, ph, ["C", None, None], [r"$\lambda_0$ = 0.2 pN/nm, " + area(hi, i) for i in ph], R, zl)
-    neck = lo.col("neck_radius_nm")[pl[-1]]
-    shape_row(ctx, ax[1], lo, pl, "DEF", [r"$\lambda_0$ = 0.002 pN/nm, " + area(lo, i) for i in pl[:2]]
-              + [r"$\lambda_0$ = 0.002 pN/nm, " + area(lo, pl[2]) + f", neck {neck:.1f} nm"], R, zl)
+    neck = tension_rows(ctx, ax, hi, ph, lo, pl, area, R, zl)
     style_legend(fig, ax[1, 1], ncols=2, inside=False)
     finish(ctx, fig, "tensionComp", "profiles as the coat grows at high and low tension",
            "C0 = 0.02 1/nm, k = 320 pN nm, 400 nm patch; the low-tension scan ends at the 5 nm neck stop rule")
@@ -363,8 +370,7 @@ def neck_words(run: RunData, key: str) -> str:
     out = f"stops with a {neck[-1]:.1f} nm neck at {val(x[-1])} {unit}"
     if neck[-1] < 4.5 and len(x) > 1 and np.isfinite(neck[-2]) and neck[-2] > 5.0:
         c = x[-2] + (x[-1] - x[-2]) * (neck[-2] - 5.0) / (neck[-2] - neck[-1])
-        out += (f" (the neck passes 5 nm near {val(c)}: the neck-stop bisection was pre-empted by the fold "
-                f"test's flag of the closing neck)")
+        out += f" (the neck passes 5 nm near {val(c)}: the scan overshot the neck stop)"
     return out
 
 
@@ -377,10 +383,7 @@ def fig_c0tensionComp(ctx: Ctx):
     R, zl = extent([(hi, i) for i in ph] + [(lo, i) for i in pl])
     fig, ax = shape_grid(2, 3, R, zl)
     c0 = lambda run, i: f"$C_0$ = {run.col(key)[i]:.4g} 1/nm"
-    shape_row(ctx, ax[0], hi, ph, ["C", None, None], [r"$\lambda_0$ = 0.2 pN/nm, " + c0(hi, i) for i in ph], R, zl)
-    neck = lo.col("neck_radius_nm")[pl[-1]]
-    shape_row(ctx, ax[1], lo, pl, "DEF", [r"$\lambda_0$ = 0.002 pN/nm, " + c0(lo, i) for i in pl[:2]]
-              + [r"$\lambda_0$ = 0.002 pN/nm, " + c0(lo, pl[2]) + f", neck {neck:.1f} nm"], R, zl)
+    tension_rows(ctx, ax, hi, ph, lo, pl, c0, R, zl)
     style_legend(fig, ax[1, 1], ncols=2, inside=False)
     finish(ctx, fig, "c0tensionComp", "profiles as the coat's spontaneous curvature grows",
            "A_coat = 31,416 nm^2, k = 320 pN nm, 400 nm patch; the low-tension scan ends at the 5 nm neck stop rule")

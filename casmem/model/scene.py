@@ -77,6 +77,10 @@ class Scene:
         node[parts[-1]] = float(value)
         return Scene(cfg)
 
+    def with_intervals(self, n: int) -> "Scene":
+        """The same scene on n mesh intervals (a refined or a fitted mesh)."""
+        return Scene(dict(self.cfg, mesh=dict(self.cfg["mesh"], intervals=int(n))))
+
     # --- numerics ---------------------------------------------------------------
     def dimensionless(self) -> Dimensionless:
         R0 = R0_NM

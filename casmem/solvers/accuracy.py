@@ -20,6 +20,7 @@ when they do not: a closing neck); the rows in between carry the last estimate
 """
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Optional
 
@@ -106,20 +107,20 @@ FIT_MARGIN, FIT_AIM = 0.5, 0.25
 
 
 def fit_mesh(scene):
-    """(scene, note): with solver.accuracy set, the scene on the mesh that meets it at the
+    """(scene, note, first): with solver.accuracy set, the scene on the mesh that meets it at the
     scan's first value. The mesh the convergence table chooses (measured on five scenes of the
     paper's base range) can miss the target on others (a 1 pN/nm, 1,600 nm patch: 2e-5 at a
     1e-6 target), so the first step is solved and estimated (h0_error_estimate) and, while the
     estimate is above FIT_MARGIN x target, the intervals are scaled by
     (est / (FIT_AIM x target))^(1/degree) x 1.25 (up to FIT_ROUNDS times, at most MAX_INTERVALS). The rest of the scan keeps that mesh; its
     rows carry their own estimates (the run's message says if any exceeds the target).
-    Deterministic, so a resumed run fits the same mesh. note is None when nothing changed."""
-    import math
-    from ..model.scene import Scene
+    Deterministic, so a resumed run fits the same mesh. note is None when nothing changed;
+    first is the cold solve at the scan's first value on the returned scene (what a first step
+    would solve again), None when the mesh was refined or nothing was solved."""
     from .scene_solver import SceneSolver
     acc = scene.get("solver.accuracy")
     if acc is None:
-        return scene, None
+        return scene, None, None
     par = scene.get("scan.parameter")
     at = lambda sc: sc if par is None else sc.with_value(par, float(sc.get("scan.start")))
     n0 = n = scene.get("mesh.intervals")
@@ -134,13 +135,12 @@ def fit_mesh(scene):
         if not math.isfinite(est) or est <= FIT_MARGIN * acc or n >= MAX_INTERVALS:
             break
         n = min(MAX_INTERVALS, 4 * math.ceil(n * 1.25 * (est / (FIT_AIM * acc)) ** (1.0 / d) / 4))
-        cfg = dict(scene.cfg, mesh=dict(scene.cfg["mesh"], intervals=n))
-        scene, warm = Scene(cfg), sol
+        scene, warm = scene.with_intervals(n), sol
     if n == n0:
-        return scene, None
+        return scene, None, sol
     met = "meets" if math.isfinite(est) and est <= FIT_MARGIN * acc else "does not meet"
     return scene, (f"solver.accuracy {acc:g}: the table's {n0} x {d} mesh was refined to {n} x {d} for this scene "
-                   f"(estimated H(0) error at the first step {est:.2g}: {met} half the target)")
+                   f"(estimated H(0) error at the first step {est:.2g}: {met} half the target)"), None
 
 
 def accuracy_note(scene, rows) -> "str | None":

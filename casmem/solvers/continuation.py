@@ -21,7 +21,10 @@ import numpy as np
 
 from .driver import Driver, Step
 from .scene_solver import SceneSolver
-from ..model.scene import Scene
+from ..model import energy
+from ..model.scene import Scene, scan_values
+from ..result import Fold
+from ..transcription.solution import Solution
 
 # the neck stop is landed on to this (nm); defined here, not in .trace (which uses it too), so a
 # scan that never traces does not import the tracer (11 ms of start-up, compiled from source here)
@@ -39,10 +42,9 @@ NECK_TOL_NM = 1e-4
 LANDING_NECK_NM = 2.0
 COARSE_NECK_RATIO = 2.0
 LANDING_SUBSTEPS = 8
-from ..model import energy
-from ..model.scene import scan_values
-from ..result import Fold
-from ..transcription.solution import Solution
+# a step that fails from a neck below this is the neck closing, not a fold (past closure the
+# model, without self-contact, has no equilibrium)
+CLOSING_NECK_NM = 2 * LANDING_NECK_NM
 
 
 def _obs(sol: Solution) -> np.ndarray:
@@ -449,12 +451,11 @@ class Continuation(Driver):
         """Each (name, solution) candidate re-solved on twice the intervals, warm-started from
         it: (rows (not mesh converged, energy, name, solution, the refined neck as text), sorted
         mesh-converged first then by energy; the refined intervals; secs plus the solve seconds)."""
-        cfg = dict(self.scene_at(v).cfg)
         n2 = 2 * self.scene.get("mesh.intervals")
-        cfg["mesh"] = dict(cfg["mesh"], intervals=n2)
+        at = self.scene_at(v).with_intervals(n2)
         # a minimum the refined model does not have takes IPOPT its whole budget to refuse
-        cfg["solver"] = dict(cfg["solver"], max_iter=min(cfg["solver"]["max_iter"], 200))
-        fine_sc, rows = Scene(cfg), []
+        fine_sc = Scene(dict(at.cfg, solver=dict(at.cfg["solver"], max_iter=min(at.get("solver.max_iter"), 200))))
+        rows = []
         for name, c in cands:
             self.check_interrupt()
             ref = SceneSolver(fine_sc).solve(fine_sc, c)
@@ -488,8 +489,7 @@ class Continuation(Driver):
         else a jump to another branch (the fold only bracketed). The Step to record."""
         reached = step.reached
         neck = reached[1].neck_radius() if reached[1] is not None else None
-        if neck is not None and neck * self.R0 < 2 * LANDING_NECK_NM:
-            # the neck closing: past closure the model (no self-contact) has no equilibrium
+        if neck is not None and neck * self.R0 < CLOSING_NECK_NM:
             msg = (f"{step.solution.message}; the neck was {neck * self.R0:.3g} nm at {self.par} = "
                    f"{reached[0]:.8g} and closing: past closure the model (no self-contact) has no "
                    f"equilibrium (not a fold); stop the scan with scan.stop_when.neck_radius_below")

@@ -77,7 +77,7 @@ def _solve_case(case: Case) -> dict:
 
     from ..io.rundir import ResumeError
     from ..solvers.accuracy import fit_mesh
-    scene, _ = fit_mesh(Scene(case.cfg))      # solver.accuracy: the mesh that meets it here
+    scene, _, _ = fit_mesh(Scene(case.cfg))   # solver.accuracy: the mesh that meets it here
     # an interrupted case (no complete case.json) continues from its step records
     try:
         writer = RunWriter(case.dir, scene, scene.structure(), resume=not _complete(case))
