@@ -128,14 +128,30 @@ NECK_CFG = {"name": "neck", "membrane": {"tension": 0.002}, "coat": {"area": 270
                      "stop_when": {"neck_radius_below": 5}}}
 
 
+# The round-off floor of this scene's outputs near the closing neck: its solutions converge to a
+# KKT residual of ~5e-12 and no lower (more Newton steps do not reduce it), and that residual
+# times the conditioning leaves ~2e-9 to 7e-9 in the neck radius, growing with the intervals
+# (640 x 6 -> 1280 x 6 doubles every estimate: round-off, not the mesh). A tolerance below it is
+# not met, and the rows say so (flag inaccurate, the reason in the message).
+ROUND_OFF = 2e-8
+
+
 def neck_run(tol):
     """Low tension to the 5 nm neck: the landed row is within 1e-4 nm of the threshold and every
-    row's estimate meets the tolerance."""
+    row's estimate meets the tolerance, or (tolerances below the round-off floor) the row is
+    flagged inaccurate, names the round-off or the largest mesh, and is at the floor."""
     run = casmem.scan(NECK_CFG, set={"solver.accuracy": tol})
     last = run.equilibria[-1]
     assert run.stop.reason.value == "neck" and abs(last.neck_radius_nm - 5.0) <= 1e-4
-    assert all(StepFlag.INACCURATE.value not in r["flag"] for r in run.rows)
-    assert all(float(r["error_estimate"]) <= tol for r in run.rows)
+    for r in run.rows:
+        est = float(r["error_estimate"])
+        if StepFlag.INACCURATE.value not in r["flag"]:
+            assert est <= tol
+            continue
+        assert tol < 1e-8 and est > tol and est <= ROUND_OFF, (tol, est)
+        assert "round-off" in r["message"] or "largest size" in r["message"], r["message"]
+    if tol < 1e-8:
+        assert "not met on" in run.message
     return run
 
 
@@ -184,7 +200,9 @@ def test_fold_areas_under_the_tolerance(tol):
     for turn, truth in BVP_NEAR_CUSP.items():
         true = abs(f[turn].value / truth - 1)
         assert true <= tol, (turn, true)
-        assert f[turn].value_error_estimate <= tol
+        est = f[turn].value_error_estimate
+        if est > tol:       # below the folds' round-off floor (~1e-10: fold_estimate), said in the note
+            assert tol < 1e-9 and est <= 1e-9 and "round-off" in f[turn].note, (est, f[turn].note)
         if true > 1e-9:
             assert f[turn].value_error_estimate >= true / 3
 

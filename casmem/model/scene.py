@@ -88,6 +88,10 @@ class Scene:
         """The same scene on n mesh intervals (a refined or a fitted mesh)."""
         return Scene(dict(self.cfg, mesh=dict(self.cfg["mesh"], intervals=int(n))))
 
+    def with_mesh(self, n: int, degree: int) -> "Scene":
+        """The same scene on n mesh intervals of this degree (a refined discretization)."""
+        return Scene(dict(self.cfg, mesh=dict(self.cfg["mesh"], intervals=int(n), degree=int(degree))))
+
     # --- numerics ---------------------------------------------------------------
     @property
     def vesicle(self) -> bool:

@@ -387,42 +387,98 @@ def estimate(sol: Solution, scene, ipopt_options: Optional[dict] = None) -> Esti
 
 
 def fold_refined(scene, sol: Solution, v: float, z: float, control: str, dF_dv: float):
-    """(v, solution) of a fold on the mesh with every interval halved, or (None, None): the
-    held problem (`control` at the fold's displacement z, R0 units) solved for F(v; z) = 0 from
-    the exact refinement of the fold's solution sol. The fold's value is stationary along the
-    curve, so the held displacement's own discretization error changes it only at second order:
-    |v - v_2N| / v estimates the error of the fold's value."""
+    """(v, solution, z) of a fold on the estimate's refined discretization (refinement_for:
+    degree d + 2 on the same intervals, every interval halved at degree 9), or (None, None,
+    None): the held problem (`control`, R0 units) solved for F(v; z) = 0 from the exact
+    refinement of the fold's solution sol at its displacement z, then the refined fold located
+    at the root of the refined stiffness by a secant in z (FOLD_ZTOL). |v - v_2| / v estimates
+    the error of the fold's value.
+
+    The root moves with the discretization: v is stationary there, but near the cusp the curve
+    turns sharply enough that v_2 at the coarse fold's z differed from the refined fold by as
+    much as the coarse error itself (an estimate 3x below the error at 48 x 6)."""
     from .core.held import HeldSolver
     ref = refinement_for(sol.structure)
     zf, lamf, p2, path, _ = ref.solve(sol)
     if not path:
-        return None, None
+        return None, None, None
     w, lg, lx = ref.nk2.cp.to_original(zf, lamf, p2)
     sol2 = ref.prob2.read(w, lg, lx, p2, "ok", "the refined fold", "newton", 0, 0.0, 0.0)
-    held = HeldSolver(scene.with_intervals(ref.fine.intervals), keep_nodes=True)
-    # F is ~0 on both meshes: iterate on v itself (the secant's F tolerance pins v only to
-    # FTOL / |dF/dv|, ~1e-9 of a coat area)
-    eq = held.equilibrium(z, v, sol2, dF_dv if math.isfinite(dF_dv) and dF_dv != 0 else 1.0, control,
-                          ftol=0.0, rtol=1e-13)
-    return (None, None) if eq is None else (eq.value, eq.solution)
+    # the held problem on the refined discretization itself (its intervals and its degree: a
+    # held solve at the fold's own degree re-found the fold, an estimate 600x below its error)
+    held = HeldSolver(scene.with_mesh(ref.fine.intervals, ref.fine.degree), keep_nodes=True)
+    slope = dF_dv if math.isfinite(dF_dv) and dF_dv != 0 else 1.0
+
+    def at(zz, warm, v_guess):
+        # F is ~0 on both meshes: iterate on v itself (the secant's F tolerance pins v only to
+        # FTOL / |dF/dv|, ~1e-9 of a coat area)
+        eq = held.equilibrium(zz, v_guess, warm, slope, control, ftol=0.0, rtol=1e-13)
+        if eq is None:
+            return None, math.nan
+        k, _ = held.stiffness(eq.value, zz, eq.solution, control)
+        return eq, k
+
+    ea, ka = at(z, sol2, v)
+    if ea is None:
+        return None, None, None
+    best = (abs(ka), z, ea)
+    za, zb = z, z + FOLD_DZ
+    for _ in range(8):
+        if not math.isfinite(ka):
+            break
+        eb, kb = at(zb, ea.solution, ea.value)
+        if eb is None or not math.isfinite(kb) or kb == ka:
+            break
+        if abs(kb) < best[0]:
+            best = (abs(kb), zb, eb)
+        zc = zb - kb * (zb - za) / (kb - ka)
+        if abs(zc - z) > 100 * FOLD_DZ:        # not the root next to the coarse fold's
+            break
+        if abs(zc - zb) <= FOLD_ZTOL:
+            ec, kc = at(zc, eb.solution, eb.value)
+            if ec is not None:
+                best = (abs(kc), zc, ec)
+            break
+        za, ka, ea, zb = zb, kb, eb, zc
+    _, z2, eq = best
+    return eq.value, eq.solution, z2
+
+
+FOLD_DZ = 1e-4      # the refined fold's secant: its first step in z (R0 units, 2e-3 nm at R0 = 20 nm)
+FOLD_ZTOL = 1e-9    # ... and its tolerance (v is flat at the root: its error ~ v'' ztol^2, negligible)
 
 
 def fold_estimate(scene, sol: Solution, v: float, z: float, control: str, dF_dv: float, tol=None,
                   refine: bool = False, max_intervals: Optional[int] = None):
-    """(v, solution, estimate) of a fold: its relative error estimate (`fold_refined`, floor
-    FOLD_FLOOR_NM2); with `refine`, while that is above tol, the fold moves to the halved mesh
-    (its estimate from the next halving), up to max_intervals."""
+    """(v, solution, estimate, z, stalled) of a fold: its relative error estimate
+    (`fold_refined`, floor FOLD_FLOOR_NM2); with `refine`, while that is above tol, the fold
+    moves to the refined discretization (its estimate from the next refinement), up to
+    max_intervals. A refinement whose estimate is not below STALL_FOLD x the last one is the
+    fold's round-off floor (stalled True): the fold found before it is kept, with its estimate.
+
+    Measured near the cusp (0.0125 pN/nm): the folds of degree 6-7 meshes are within 1e-11 to
+    8e-11 of the shape-equation fold locator, those of degree 8 and 9 within 1.5e-10 to 3e-10
+    (the Radau bases' conditioning), so estimates from degree 8 or 9 stop near 1e-10 and a walk
+    that kept refining moved the fold to 2e-9."""
     floor = FOLD_FLOOR_NM2 if scene.get("scan.parameter") == "coat.area" else 0.0
-    est = math.nan
+    best = None
     for _ in range(4):
-        v2, s2 = fold_refined(scene, sol, v, z, control, dF_dv)
+        v2, s2, z2 = fold_refined(scene, sol, v, z, control, dF_dv)
         if v2 is None:
-            return v, sol, math.nan
+            break
         est = abs(v - v2) / max(abs(v2), floor, 1e-300)
+        if best is not None and not est < STALL_FOLD * best[2]:
+            return best + (True,)
+        best = (v, sol, est, z)
         if not refine or tol is None or est <= tol or (max_intervals and s2.structure.intervals * 2 > max_intervals):
             break
-        v, sol = v2, s2
-    return v, sol, est
+        v, sol, z = v2, s2, z2
+    if best is None:
+        return v, sol, math.nan, z, False
+    return best + (False,)
+
+
+STALL_FOLD = 0.5
 
 
 def fit_mesh(scene):

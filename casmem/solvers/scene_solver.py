@@ -308,12 +308,16 @@ class SceneSolver:
         st, w = self.structure, warm.structure
         return self.method == "newton" and (w.pressure, w.rigidity, w.load) == (st.pressure, st.rigidity, st.load)
 
-    def solve_on(self, scene: Scene, warm: Solution, nodes: Optional[np.ndarray] = None) -> Solution:
+    def solve_on(self, scene: Scene, warm: Solution, nodes: Optional[np.ndarray] = None,
+                 load_target: Optional[float] = None) -> Solution:
         """The scene solved on the given nodes (None: `warm`'s arc-length-adapted ones) from a
         converged `warm` of any mesh of the same terms (the error control's re-solve): Newton
         from the spline transfer of warm (casmem.transcription.warmstart), IPOPT from there if
-        it cannot; with a load at warm's load displacement, then at the scene's target.
+        it cannot; with a load at warm's load displacement, then at the scene's target (or at
+        the displacement `load_target`, dimensionless: a held point of a trace).
         The solution is marked remeshed."""
+        if load_target is not None:
+            return self._solve_on(scene, warm, nodes, load_target)
         target = None
         if self.structure.load is not None and scene.get("load.control") != "displacement":
             target = warm.load_displacement

@@ -63,7 +63,12 @@ class Tracer(Driver):
             raise ValueError("tracing needs scan.parameter")
         if sc.get("load.type") is not None:
             raise ValueError("tracing holds the coat height or the neck itself: use it without a load")
-        self.held = HeldSolver(sc, check=self.check_interrupt)
+        # one held solver per mesh size the error control moves the trace to (kept nodes under
+        # the control, as in the continuation)
+        self._keep = self.error_control.adaptive
+        self._held = {sc.get("mesh.intervals"): HeldSolver(sc, check=self.check_interrupt, keep_nodes=self._keep)}
+        self._n = sc.get("mesh.intervals")
+        self._controlled: Optional[tuple] = None     # (solution, Outcome) of the last controlled point
         self.records = FoldRecords(sc, self.error_control)
         self.points: list = []
         self.barriers: list = []
@@ -81,8 +86,58 @@ class Tracer(Driver):
         self.events = watched(self)
 
     @property
+    def held(self) -> HeldSolver:
+        """The held solver of the mesh the error control is at."""
+        return self._held[self._n]
+
+    @property
     def solves(self) -> int:
-        return self.held.solves
+        return sum(h.solves for h in self._held.values())
+
+    def held_on(self, n: int) -> HeldSolver:
+        """The held solver on n intervals (built once)."""
+        if n not in self._held:
+            self._held[n] = HeldSolver(self.scene.with_intervals(n), check=self.check_interrupt,
+                                       keep_nodes=self._keep)
+        return self._held[n]
+
+    def on_mesh(self, n: int) -> None:
+        """The trace continues on n intervals (the error control moved it)."""
+        if n == self._n:
+            return
+        self._n = n
+        self.scene = self.scene.with_intervals(n)
+        self.error_control.intervals = n
+
+    def controlled(self, pt: TracePoint, k: Optional[int] = None) -> TracePoint:
+        """A traced point under the error control (casmem.solvers.control, as a continuation's
+        step): estimated when due, and while its estimate is above the margin re-solved (the
+        same control and held displacement, F = 0 again) on a mesh placed where the error is.
+        The trace continues on the mesh kept. k: the step pt is recorded as (default: the next)."""
+        ctl = self.error_control
+        if not (ctl.adaptive and self.record_estimates) or not pt.solution.converged:
+            return pt
+        if not self.estimate_due(self.step_of(pt), len(self.steps) if k is None else k):
+            return pt
+        from .control import MARGIN
+        est = self.estimate_of(pt.solution)
+        if math.isfinite(est.worst) and est.worst <= MARGIN * ctl.tol:
+            self._controlled = (pt.solution, est, "")
+            return pt
+        found = {}
+
+        def solve_on(sc, warm, nodes):
+            new = self.held_on(sc.get("mesh.intervals")).resolve(pt, warm, nodes)
+            if new is None:
+                return replace(warm, status="failed", message="the traced point did not re-solve on the finer mesh")
+            found[id(new.solution)] = new
+            return new.solution
+        out = ctl.improve(self.scene.with_value(self.par, pt.value), pt.solution, est, solve_on, self.estimate_of)
+        if out.changed:
+            pt = found[id(out.solution)]
+            self.on_mesh(out.solution.structure.intervals)
+        self._controlled = (pt.solution, out.estimate, out.note)
+        return pt
 
     # --- the curve ---------------------------------------------------------------------
     def first_point(self) -> Optional[TracePoint]:
@@ -112,10 +167,10 @@ class Tracer(Driver):
         hist = [p.displacements[self.held.index(to)] for p in self.points[-3:]]
         self.direction = math.copysign(1.0, hist[-1] - hist[0]) if len(hist) > 1 and hist[-1] != hist[0] else -1.0
         self.control = to
-        self.points[-1] = pt
+        self.points[-1] = pt = self.controlled(pt, len(self.steps) - 1)
         self.zstep.reset(0.25 * self.dz_max)
         self.event(f"trace: holding the {CONTROLS[to]} from {self.par} = {pt.value:.8g}")
-        self.amend_last(self.step_of(self.points[-1]), self.loop_state())   # the record holds what is used
+        self.amend_last(self.controlled_step(pt), self.loop_state())   # the record holds what is used
         return True
 
     def moving_forward(self) -> bool:
@@ -143,13 +198,14 @@ class Tracer(Driver):
             return None
         if self.h0_jump(last.solution, sol):   # the branch ended; IPOPT landed on another
             return None
-        return free_point(v, sol)
+        return self.controlled(free_point(v, sol))
 
     def walk(self, state: Optional[dict]) -> None:
         if state is None:
             p0 = self.first_point()
             if p0 is None:
                 return
+            p0 = self.controlled(p0)
             if p0.stiffness > 0 and math.isfinite(p0.dF_dv) and p0.dF_dv != 0:
                 # along F(v, Z) = 0, dv/dZ = k / (dF/dv): step Z the way that moves v toward
                 # scan.stop. On the open branch of coat growth that is a deeper coat (dF/dv < 0),
@@ -229,7 +285,7 @@ class Tracer(Driver):
                                                      f"{last.value:.8g} ({CONTROLS[self.control]} "
                                                      f"{last.zc * self.R0:.6g} nm); {why}")
             return None
-        pt = self.held.point(eq, zc, self.control)
+        pt = self.controlled(self.held.point(eq, zc, self.control))
         self.check_fold(pt)
         pt = self.land_neck(pt)
         self.stop_reached(pt)
@@ -336,9 +392,17 @@ class Tracer(Driver):
                 "displacements": list(pt.displacements)}
         return Step(pt.value, self.scene.with_value(self.par, pt.value), sol, held=held, branch=pt.branch, meta=meta)
 
+    def controlled_step(self, pt: TracePoint) -> Step:
+        """The step record of pt, with the error control's estimate and note when it made them."""
+        step = self.step_of(pt)
+        if self._controlled is not None and self._controlled[0] is pt.solution:
+            _, step.estimate, step.control_note = self._controlled
+        self._controlled = None
+        return step
+
     def emit_point(self, pt: TracePoint) -> None:
         self.points.append(pt)
-        self.emit(self.step_of(pt), self.loop_state())
+        self.emit(self.controlled_step(pt), self.loop_state())
 
     def restore(self, records: list) -> dict:
         """The points and the walk's state from the step records (each point's Solution bit
@@ -351,6 +415,10 @@ class Tracer(Driver):
         st = records[-1]["state"]
         self.control, self.direction = st["control"], st["direction"]
         self.zstep.h, self.zstep.failures, self.vstep.h = st["dz"], st["fails"], st["dv"]
+        if self.points and self.error_control.adaptive:     # on the mesh of the last point
+            n = self.points[-1].solution.structure.intervals
+            self.held_on(n)
+            self.on_mesh(n)
         self.held.solves = st["solves"]
         self.stop = Stop(StopReason(st["stop_reason"]), st["stopped_by"]) if st.get("stop_reason") else None
         return st

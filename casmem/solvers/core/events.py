@@ -251,6 +251,14 @@ class FoldEvent(Event):
             if res is not None:
                 best, probes = res
                 v, sol, slope = best.data.value, best.data.solution, best.data.dF_dv
+                # the probes' secant stops at |F| <= FTOL, which pins v only to FTOL / |dF/dv|
+                # (~3e-9 of a coat area near the cusp, above a tight tolerance): the fold's v
+                # is iterated on to round-off at the root's z
+                if slope is not None and math.isfinite(slope) and slope != 0.0:
+                    eq = tr.held.equilibrium(best.x, v, sol, slope, control, ftol=0.0, rtol=1e-13)
+                    if eq is not None:
+                        v, sol, slope = eq.value, eq.solution, eq.dF_dv
+                        probes += 1
                 ends = (a.value, b.value)
                 turn = "maximum" if (v - ends[0]) + (v - ends[1]) > 0 else "minimum"
                 return tr.records.traced(control, best.x, v, sol, turn, probes,

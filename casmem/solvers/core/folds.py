@@ -21,11 +21,22 @@ ENDS_NOTE = ("traced: the branch followed ends at this fold (root of the stiffne
              "the branch landed on")
 
 
-def _missed(est, ctl) -> str:
-    """The note's part that says a fold misses solver.accuracy."""
+MISSED = "; its error estimate"
+
+
+def _missed(est, ctl, stalled: bool = False) -> str:
+    """The note's part that says a fold misses solver.accuracy (and why, when a refinement
+    did not reduce its estimate)."""
     if ctl is None or ctl.tol is None or est is None or est <= ctl.tol:
         return ""
-    return f"; its error estimate {est:.2g} is above solver.accuracy {ctl.tol:g}"
+    why = (": a refined discretization does not reduce it (the round-off floor of the fold's "
+           "location; a looser solver.accuracy)" if stalled else "")
+    return f"{MISSED} {est:.2g} is above solver.accuracy {ctl.tol:g}{why}"
+
+
+def _missed_part(note: str) -> str:
+    i = note.find(MISSED)
+    return note[i:] if i >= 0 else ""
 
 
 class FoldRecords:
@@ -48,12 +59,12 @@ class FoldRecords:
                dF_dv: float = float("nan")) -> TracedFold:
         """A fold located at the root of the stiffness: the solved point (z, v, sol) there (with
         its error estimate, `control`)."""
-        est = None
+        est, stalled = None, False
         ctl = self.control
         if ctl is not None and ctl.estimating and not self.scene.vesicle:    # the estimate is the patch's
             from ..accuracy import fold_estimate
             from ...transcription.mesh import MAX_INTERVALS
-            v, sol, est = fold_estimate(self.scene, sol, v, z, control, dF_dv, ctl.tol, ctl.adaptive, MAX_INTERVALS)
+            v, sol, est, z, stalled = fold_estimate(self.scene, sol, v, z, control, dF_dv, ctl.tol, ctl.adaptive, MAX_INTERVALS)
         neck = sol.neck_radius()
         return TracedFold(
             parameter=self.par, turn=turn, value=float(v), held=CONTROLS[control], held_displacement_nm=float(z * self.R0),
@@ -62,7 +73,7 @@ class FoldRecords:
             energy_total_kBT=self.kBT(sol.energies["total"]), energy_bending_H2_kBT=self.kBT(sol.energies["bending_H2"]),
             value_nearest_solution=float(v), method="stiffness root", refinement_probes=probes,
             value_error_estimate=est, intervals=sol.structure.intervals,
-            note=TRACED_NOTE.format(par=self.par) + _missed(est, ctl))
+            note=TRACED_NOTE.format(par=self.par) + _missed(est, ctl, stalled))
 
     def parabola(self, control: str, z: float, v: float, turn: str, nearest: tuple,
                  at_fold: Callable[[Callable[[Solution], float]], float]) -> TracedFold:
@@ -82,11 +93,12 @@ class FoldRecords:
     def landed(self, fold: TracedFold, land_v: float, land: Solution) -> TracedFold:
         """A traced fold of a continuation step: the one the followed branch ends at (a maximum
         in a growing scan) carries the jump, to the landing solution; the other begins a branch."""
+        missed = _missed_part(fold.note)           # what it says about solver.accuracy stays
         if fold.turn != "maximum":
-            return replace(fold, note=BEGINS_NOTE)
+            return replace(fold, note=BEGINS_NOTE + missed)
         return replace(fold, value_first_after_jump=land_v, tip_curvature_after_per_nm=land.tip_curvature / self.R0,
                        tip_height_after_nm=land.tip_height * self.R0,
-                       energy_total_after_kBT=self.kBT(land.energies["total"]), note=ENDS_NOTE)
+                       energy_total_after_kBT=self.kBT(land.energies["total"]), note=ENDS_NOTE + missed)
 
     def bracketed(self, lo: float, slo: Solution, hi: float, shi: Solution, note: Optional[str] = None) -> BracketedFold:
         """A fold plain continuation jumped across between the last solution on the branch (lo)

@@ -212,6 +212,24 @@ class HeldSolver:
         self.solves += 1
         return self.controls[control].solver.held_start(self.at(v, control), free)
 
+    def resolve(self, pt: TracePoint, warm: Solution, nodes: np.ndarray) -> Optional[TracePoint]:
+        """The free equilibrium of pt (same control and held displacement) on this solver's
+        mesh, on `nodes`, from `warm` (any mesh): the error control's re-solve of a traced point.
+        None if it does not solve."""
+        if pt.control == FREE:
+            self.check()
+            self.solves += 1
+            sol = self.free_solver.solve_on(self.scene.with_value(self.par, pt.value), warm, nodes)
+            return free_point(pt.value, sol) if sol.converged else None
+        self.check()
+        self.solves += 1
+        c = self.controls[pt.control]
+        start = c.solver.solve_on(self.at(pt.value, pt.control), warm, nodes, load_target=pt.zc)
+        if not start.converged:
+            return None
+        eq = self.equilibrium(pt.zc, pt.value, start, pt.dF_dv, pt.control)
+        return None if eq is None else self.point(eq, pt.zc, pt.control)
+
     # --- F(v; Z) = 0 ---------------------------------------------------------------------
     def equilibrium(self, z: float, v_guess: float, warm: Solution, slope: float, control: str,
                     max_iter: int = 30, ftol: float = FTOL, rtol: float = VREL_TOL) -> Optional[HeldEquilibrium]:
