@@ -30,6 +30,8 @@ def summary_line(res) -> str:
         done = (f"interrupted after {n} of {res.planned_steps} steps" if res.planned_steps is not None
                 else f"interrupted after {n} traced points")
         text = f"{done}, {res.n_converged} converged"
+    elif res.status == "write failed":      # the steps solved, but not all of them are on disk
+        text = f"write failed after {n} steps ({res.n_converged} converged; what was written is kept)"
     else:
         text = f"{res.n_converged}/{n} solutions converged"
     if res.reloaded_steps:
