@@ -14,6 +14,7 @@ a result with success False and a message, never an exception.
 """
 from __future__ import annotations
 
+import math
 from typing import Optional
 
 from .model import config as cfgmod
@@ -96,17 +97,33 @@ def sweep(config, set: Optional[dict] = None, out=None, *, workers: Optional[int
 
 
 def fold_curve(config, set: Optional[dict] = None, *, intervals: Optional[int] = None,
-               max_points: int = 150, log=None) -> FoldCurve:
+               max_points: int = 150, parameter: str = "membrane.tension", stop: Optional[float] = None,
+               log=None) -> FoldCurve:
     """The curve of folds in (lambda0, coat area) of a coat-area scan at fixed C0, its cusp and
     the open boundary (where the open fold reaches scan.stop), seeded by a trace at the config's
     membrane.tension, which must lie in the bistable range (casmem.solvers.foldcurve,
-    docs/foldcurve.md). The config is used as given (a sweep's scaling is casmem.sweeps.cusps'
-    business). intervals: mesh.intervals for this computation. A failed continuation is a
-    FoldCurve with success False, never an exception (bad input raises ConfigError)."""
-    from .solvers.foldcurve import fold_curve as compute
+    docs/foldcurve.md). parameter "coat.line_tension": the curve in (tau, coat area) at the
+    config's tension instead, seeded at its coat.line_tension: through the cusp (the smallest tau
+    with a snapthrough; none at tau >= 0 when the tension is above the tension cusp's) and both
+    folds up to tau = `stop` (pN, default 5; only with the line tension). The config
+    is used as given (a sweep's scaling is casmem.sweeps.cusps' business). intervals:
+    mesh.intervals for this computation. A failed continuation is a FoldCurve with success
+    False, never an exception (bad input raises ConfigError)."""
+    from .solvers.foldcurve import CONTINUED, fold_curve as compute
     max_points = cfgmod.integer_arg("max_points", max_points, 2)
+    if not isinstance(parameter, str) or parameter not in CONTINUED:
+        raise ConfigError(f"parameter: a fold curve continues one of {', '.join(CONTINUED)}, "
+                          f"got {cfgmod.show(parameter)}")
     sc = scene(config, dict(set or {}, **({} if intervals is None else {"mesh.intervals": intervals})))
-    return compute(sc, max_points=max_points, log=log)
+    if stop is not None:
+        tau0 = sc.get("coat.line_tension")
+        if parameter != "coat.line_tension":
+            raise ConfigError(f"stop: the end of a line-tension curve (parameter coat.line_tension), not of a "
+                              f"{parameter} curve (that ends at the open boundary)")
+        if isinstance(stop, bool) or not isinstance(stop, (int, float)) or not math.isfinite(stop) or stop <= tau0:
+            raise ConfigError(f"stop: expected a line tension (pN) above the seed's coat.line_tension "
+                              f"{tau0:g}, got {cfgmod.show(stop)}")
+    return compute(sc, max_points=max_points, log=log, parameter=parameter, stop=stop)
 
 
 def check(target, *, steps=None, every: Optional[int] = None, edge: Optional[str] = None,

@@ -189,6 +189,7 @@ class FoldCurvePoint:
     held_displacement_nm: float
     stiffness: float                             # d^2E*/dZ^2 (dimensionless), ~0 on the curve
     solves: int
+    line_tension_pN: float = 0.0                 # tau (the continued parameter of a line-tension curve)
     solution: object = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
@@ -197,14 +198,17 @@ class FoldCurvePoint:
 
 @dataclass(frozen=True)
 class Cusp:
-    """Where the open-fold and closed-fold branches meet: the minimum of lambda0 along the fold
-    curve (interpolated; `probes` fold points corrected onto the curve near it)."""
+    """Where the open-fold and closed-fold branches meet: the extremum of the continued parameter
+    along the fold curve (the minimum of lambda0, the maximum of tau; interpolated; `probes` fold
+    points corrected onto the curve near it). A line-tension curve's cusp is at line_tension_pN
+    and the scene's fixed tension."""
     tension_pN_per_nm: float
     vesiculation_number: float
     coat_area_nm2: float
     tip_curvature_per_nm: float
     held_displacement_nm: float
     probes: int
+    line_tension_pN: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -212,9 +216,16 @@ class Cusp:
 
 @dataclass(frozen=True)
 class FoldCurve:
-    """The fold curve of a coat-area scene at fixed C0 (casmem.fold_curve).
+    """The fold curve of a coat-area scene at fixed C0 (casmem.fold_curve), in (parameter, coat
+    area): `parameter` membrane.tension (lambda0) or coat.line_tension (tau, at the scene's fixed
+    tension; its points, cusp and `start_line_tension_pN` carry tau as line_tension_pN).
 
-    status: ok (cusp and open boundary found), partial (one of them), failed. The bistable
+    A line-tension curve: status ok (the cusp and both sides up to `stop_line_tension_pN`),
+    partial (one of them: e.g. no cusp at tau >= 0 when the seed's tension is above the tension
+    cusp's at tau = 0), failed; `points` in curve order, the closed side from stop_line_tension_pN
+    down to the cusp, then the open side up to stop_line_tension_pN; no open boundary (None).
+
+    A tension curve: status ok (cusp and open boundary found), partial (one of them), failed. The bistable
     range of the scene's coat scan is lambda0 between the cusp's tension and
     `open_boundary_tension_pN_per_nm`, where the open fold reaches the scan's last coat area
     (`open_boundary_coat_area_nm2`); past it the coat never reaches the fold (open).
@@ -239,6 +250,13 @@ class FoldCurve:
     seconds: float = 0.0
     stats: dict = field(default_factory=dict, repr=False)
     config: dict = field(default_factory=dict, repr=False)
+    parameter: str = "membrane.tension"
+    start_line_tension_pN: float = 0.0
+    stop_line_tension_pN: Optional[float] = None
+
+    def value_of(self, point) -> float:
+        """The continued parameter's value at a point or the cusp (lambda0 or tau)."""
+        return point.line_tension_pN if self.parameter == "coat.line_tension" else point.tension_pN_per_nm
 
     def side(self, name: str) -> list:
         """The points of one side ("closed" or "open"), in curve order."""
