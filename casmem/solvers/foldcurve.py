@@ -209,11 +209,6 @@ class FoldContinuation:
             return None
         return self.point(*at(root.x), root.data, self.solves - n0)
 
-    def fold_at_value(self, near: FoldPoint, value: float) -> Optional[FoldPoint]:
-        """The fold point at this parameter value next to `near` (the root in Z on the line of
-        constant u through near's Z)."""
-        return self.fold_on_line(near.z, self.par.u(value), 1.0, 0.0, near.value, near.solution, near.dF_dv)
-
     def march(self, start: FoldPoint, z_end: float, h0: float, stop=None, max_points: int = 80,
               du_max: Optional[float] = None, h_min: float = 1e-4) -> list:
         """Fold points from `start` toward held displacement z_end, adaptive steps in z (first
@@ -342,8 +337,21 @@ class FoldContinuation:
     def open_boundary(self, a: FoldPoint, b: FoldPoint, area: float, rtol: float = 1e-10,
                       max_iter: int = 20) -> Optional[FoldPoint]:
         """The fold point whose coat area is `area`, between consecutive curve points a and b that
-        bracket it: regula falsi (Illinois) in the position t along the chord a -> b, each probe
-        the fold point on the chord's normal through it (`fold_on_line`; valid across a turn of Z)."""
+        bracket it (`crossing`)."""
+        return self.crossing(a, b, lambda p: p.value - area, rtol * area, max_iter)
+
+    def at_value(self, a: FoldPoint, b: FoldPoint, value: float, tol: float = 1e-9,
+                 max_iter: int = 20) -> Optional[FoldPoint]:
+        """The fold point where the parameter is `value` (to tol in u), between consecutive curve
+        points a and b that bracket it (`crossing`)."""
+        return self.crossing(a, b, lambda p: self.par.du(value, p.param), tol, max_iter)
+
+    def crossing(self, a: FoldPoint, b: FoldPoint, g: Callable[[FoldPoint], float], ftol: float,
+                 max_iter: int = 20) -> Optional[FoldPoint]:
+        """The fold point where g changes sign between consecutive curve points a and b: regula
+        falsi (Illinois) in the position t along the chord a -> b, each probe the fold point on
+        the chord's normal through it (`fold_on_line`; valid across a turn of Z), to |g| <= ftol
+        (None unless within 1e3 ftol)."""
         par = self.par
         dz, du = (b.z - a.z) / self.ZS, par.du(a.param, b.param) / self.US
         nrm = math.hypot(dz, du)
@@ -353,12 +361,12 @@ class FoldContinuation:
             near = search.a.data if t < 0.5 else search.b.data
             p = self.fold_on_line(a.z + t * (b.z - a.z), par.u(a.param) + t * par.du(a.param, b.param),
                                   nz, nu, a.value + t * (b.value - a.value), near.solution, near.dF_dv)
-            return failed(t) if p is None else Probe(t, p.value - area, p)
-        root = bracket(evaluate, Probe(0.0, a.value - area, a), Probe(1.0, b.value - area, b), method="illinois",
-                       ftol=rtol * area, max_iter=max_iter)
+            return failed(t) if p is None else Probe(t, g(p), p)
+        root = bracket(evaluate, Probe(0.0, g(a), a), Probe(1.0, g(b), b), method="illinois",
+                       ftol=ftol, max_iter=max_iter)
         if root.status in (RootStatus.FAILED, RootStatus.NOT_BRACKETED):
             return None
-        return root.data if abs(root.f) <= 1e3 * rtol * area else None
+        return root.data if abs(root.f) <= 1e3 * ftol else None
 
 
 def nearest_traced(points, fold, R0: float):
@@ -608,7 +616,7 @@ def _open_side(run: _CurveRun, opened: FoldContinuation, fo, po, pc):
     if not i:
         return outer, None
     b = opened.open_boundary(outer[i - 1], outer[i], a_stop) if run.par.open_boundary else \
-        opened.fold_at_value(outer[i - 1], run.stop)
+        opened.at_value(outer[i - 1], outer[i], run.stop)
     return outer[:i] + ([] if b is None else [b]), None if b is None else b.param
 
 
@@ -660,8 +668,8 @@ def _closed_beyond(run: _CurveRun, closed: FoldContinuation, opened: FoldContinu
             run.say(f"fold curve C0 {run.c0:g}: closed side held by the coat height from "
                     f"{run.show(pair[-1].param)}")
             beyond = beyond[:-2] + opened.arclength(pair[0], pair[1], max_points=run.max_points, stop=past)
-    if run.stop is not None and past(beyond[-1]):
-        b = (opened if beyond[-2].control == opened.control else closed).fold_at_value(beyond[-2], end)
+    if run.stop is not None and past(beyond[-1]) and beyond[-2].control == beyond[-1].control:
+        b = (opened if beyond[-1].control == opened.control else closed).at_value(beyond[-2], beyond[-1], end)
         beyond = beyond[:-1] + ([] if b is None else [b])
     return [_as_point(p, "closed", run) for p in reversed(beyond[2:])]
 
