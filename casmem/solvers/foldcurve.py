@@ -530,13 +530,13 @@ def _continued(run: _CurveRun, tr: Tracer, folds: dict):
     # 3. the open side beyond the seed's value (coat height held) to the open boundary or `stop`
     opened = FoldContinuation(run.scene, "coat_pull", run.log, run.par.key)
     run.workers.append(opened)
-    outer, end = _open_side(run, opened, fo, po, pc)
+    outer, end = _open_side(run, opened, closed, fo, po, pc)
     pts += [_as_point(p, "open", run) for p in outer]
     # 4. the closed side beyond the seed, up to the open side's end, so that both sides cover
     # the same range; it goes first in curve order
+    run.counters["open_side_solves"] = opened.solves + closed.solves - run.counters["closed_side_solves"]
     if end is not None:
         pts = _closed_beyond(run, closed, opened, second, end) + pts
-    run.counters["open_side_solves"] = opened.solves
     run.counters["refused_steps"] = closed.refused + opened.refused
     return _outcome(run, cusp, end, pts, tr.folds)
 
@@ -597,7 +597,7 @@ def _as_cusp(found: tuple, run: _CurveRun):
                 held_displacement_nm=c["z"] * run.R0, probes=probes, line_tension_pN=tau)
 
 
-def _open_side(run: _CurveRun, opened: FoldContinuation, fo, po, pc):
+def _open_side(run: _CurveRun, opened: FoldContinuation, closed: FoldContinuation, fo, po, pc):
     """Stage 3: from the traced open fold toward higher values until the open fold's coat area
     passes scan.stop (the tension) or the parameter passes run.stop (the line tension); (its
     fold points, ending at that end when found; the end's parameter value or None)."""
@@ -611,12 +611,15 @@ def _open_side(run: _CurveRun, opened: FoldContinuation, fo, po, pc):
     # (the coat height turns along this side, e.g. C0 = 0.05 1/nm near 0.2 pN/nm from a start
     # at 0.12: arclength, not a march in Z)
     outer = [ostart] if probe is None else [ostart, probe] if past(probe) else \
-        opened.arclength(ostart, probe, max_points=run.max_points, stop=past)
+        _arclength(run, opened, closed, ostart, probe, past)
     i = next((i for i, p in enumerate(outer) if past(p)), None)
     if not i:
         return outer, None
-    b = opened.open_boundary(outer[i - 1], outer[i], a_stop) if run.par.open_boundary else \
-        opened.at_value(outer[i - 1], outer[i], run.stop)
+    if outer[i - 1].control != outer[i].control:
+        return outer[:i], None
+    cont = opened if outer[i].control == opened.control else closed
+    b = cont.open_boundary(outer[i - 1], outer[i], a_stop) if run.par.open_boundary else \
+        cont.at_value(outer[i - 1], outer[i], run.stop)
     return outer[:i] + ([] if b is None else [b]), None if b is None else b.param
 
 
@@ -651,26 +654,35 @@ def _reheld(cont: FoldContinuation, pts: list) -> list:
     return out
 
 
+def _arclength(run: _CurveRun, first: FoldContinuation, other: FoldContinuation, p0: FoldPoint,
+               p1: FoldPoint, past) -> list:
+    """first.arclength from p0, p1 until past(point); where first's held problem stops solving
+    before that (the line tension: the collar's on the closed side at tau ~ 2-3 pN, the coat
+    height's on the open side near the cusp), the last two points are held by the other control
+    and the arclength goes on (once)."""
+    pts = first.arclength(p0, p1, max_points=run.max_points, stop=past)
+    if past(pts[-1]) or len(pts) >= run.max_points:
+        return pts
+    pair = _reheld(other, pts[-2:])
+    if not pair:
+        return pts
+    run.say(f"fold curve C0 {run.c0:g}: held by the {CONTROLS[other.control]} from {run.show(pair[-1].param)}")
+    return pts[:-2] + other.arclength(pair[0], pair[1], max_points=run.max_points, stop=past)
+
+
 def _closed_beyond(run: _CurveRun, closed: FoldContinuation, opened: FoldContinuation, second: list,
                    end: float) -> list:
     """Stage 4: the closed side from the seed toward higher values, up to `end` (the open
     boundary's tension, or the line tension's stop, located exactly there), as curve points in
-    curve order (the seed pair itself excluded: stage 2 has it). Where the collar's held problem
-    stops solving before `end` (the line tension: tau ~ 3.2 pN at the paper's coat) the last two
-    points are held by the coat height instead and the arclength goes on."""
-    n0 = closed.solves
+    curve order (the seed pair itself excluded: stage 2 has it); collar held, then the coat
+    height if the collar's held problem stops solving (`_arclength`)."""
+    n0, m0 = closed.solves, opened.solves
     past = lambda p: p.param > end                 # noqa: E731
-    beyond = closed.arclength(second[1], second[0], max_points=run.max_points, stop=past)
-    run.counters["closed_side_solves"] += closed.solves - n0
-    if not past(beyond[-1]):
-        pair = _reheld(opened, beyond[-2:])
-        if pair:
-            run.say(f"fold curve C0 {run.c0:g}: closed side held by the coat height from "
-                    f"{run.show(pair[-1].param)}")
-            beyond = beyond[:-2] + opened.arclength(pair[0], pair[1], max_points=run.max_points, stop=past)
+    beyond = _arclength(run, closed, opened, second[1], second[0], past)
     if run.stop is not None and past(beyond[-1]) and beyond[-2].control == beyond[-1].control:
         b = (opened if beyond[-1].control == opened.control else closed).at_value(beyond[-2], beyond[-1], end)
         beyond = beyond[:-1] + ([] if b is None else [b])
+    run.counters["closed_side_solves"] += closed.solves - n0 + opened.solves - m0
     return [_as_point(p, "closed", run) for p in reversed(beyond[2:])]
 
 
