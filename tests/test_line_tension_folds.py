@@ -41,34 +41,43 @@ def _solved(sc, warm=None):
 
 @pytest.fixture(scope="module")
 def bare():
-    sc = casmem.scene(CONFIG, {"coat.area": OPEN_COAT, "scan.parameter": None, "solver.tol": 1e-12})
+    sc = casmem.scene(CONFIG, {"coat.area": OPEN_COAT, "solver.tol": 1e-12})
     return sc, _solved(sc)
 
 
-def test_tau_zero_is_the_solution_without_the_line_term(bare):
+@pytest.fixture(scope="module")
+def built():
+    """tau = 0 with the line term built (a scan of tau from 0)."""
+    sc = casmem.scene(CONFIG, {"coat.area": OPEN_COAT, "solver.tol": 1e-12, "scan.method": "continuation",
+                               "scan.parameter": "coat.line_tension", "scan.start": 0.0, "scan.stop": 1.0})
+    return sc, _solved(sc)
+
+
+def test_tau_zero_is_the_solution_without_the_line_term(bare, built):
     sc, s0 = bare
     assert not structure_of(sc).line_tension
-    built = sc.with_value("scan.start", 0.0)
-    built = casmem.scene(dict(built.cfg, scan={**built.cfg["scan"], "parameter": "coat.line_tension",
-                                                 "start": 0.0, "stop": 1.0}))
-    assert structure_of(built).line_tension and built.get("coat.line_tension") == 0.0
-    s1 = _solved(built)
+    sc1, s1 = built
+    assert structure_of(sc1).line_tension and sc1.get("coat.line_tension") == 0.0
     assert s1.energies["line_tension"] == 0.0
     assert abs(s1.tip_curvature / s0.tip_curvature - 1) < 1e-12
     assert abs(s1.tip_height - s0.tip_height) < 1e-12 * abs(s0.tip_height)
     assert abs(s1.energies["total"] - s0.energies["total"]) < 1e-12 * abs(s0.energies["total"])
 
 
-def test_de_dtau_at_zero_is_the_coat_edge_circumference(bare):
+def test_de_dtau_at_zero_is_the_coat_edge_circumference(built):
     """dE*/dtau at tau = 0 from E*(0), E*(h), E*(2h) (h = 1e-3 pN; the second-order forward
-    difference, error O(h^2)) against 2 pi r(a_edge) of the tau = 0 solution, r in nm."""
-    sc, s0 = bare
+    difference, error O(h^2)) against 2 pi r(a_edge) of the tau = 0 solution, r in nm (the
+    radius of the coat edge's node, which the built line term measures; measured 1.7e-7)."""
+    sc, s0 = built
     dim = sc.dimensionless()
+    ss = SceneSolver(sc)
     h = 1e-3
     E = [s0.energies["total"] * dim.energy_unit_pN_nm]
-    for tau in (h, 2 * h):
-        st = sc.with_value("coat.line_tension", tau)
-        E.append(_solved(st, s0).energies["total"] * st.dimensionless().energy_unit_pN_nm)
+    for tau in (h, 2 * h):          # on s0's mesh (the same nodes: no discretization change), warm from it
+        p, _ = ss.parameters(sc.with_value("coat.line_tension", tau), nodes=s0.alpha_nodes)
+        sol, reason, _ = ss.newton.step(s0, p)
+        assert sol is not None, reason
+        E.append(sol.energies["total"] * dim.energy_unit_pN_nm)
     dE_dtau = (-3 * E[0] + 4 * E[1] - E[2]) / (2 * h)        # pN nm per pN = nm
     r_e = s0.energies["coat_edge_radius"] * dim.R0          # nm
     assert r_e > 10.0
@@ -123,20 +132,22 @@ def test_at_tau_zero_the_curve_meets_the_tension_fold_curve():
     are the same two folds: each is a root of the stiffness in its own parameter at the traced
     fold's held displacement (tension fold curve, FoldContinuation in log lambda0)."""
     sc = casmem.scene(CONFIG)
-    run = fcmod._CurveRun.start(sc, "coat.line_tension", 10, None)
     tr = Tracer(sc, progress=False)
     tr.run()
     folds = {f.turn: f for f in tr.folds if f.kind == "traced"}
     out = {}
-    for key in ("membrane.tension", "coat.line_tension"):
+    for key, value in (("membrane.tension", 0.02), ("coat.line_tension", 0.0)):
         run = fcmod._CurveRun.start(sc, key, 10, None)
         cont = fcmod.FoldContinuation(sc, "collar_pinch", parameter=key)
         near = fcmod.nearest_traced(tr.points, folds["minimum"], run.R0)
-        _, p = fcmod._seed_fold(cont, folds["minimum"], near, run)
-        out[key] = p
+        _, seed = fcmod._seed_fold(cont, folds["minimum"], near, run)
+        assert abs(cont.par.du(value, seed.param)) < 1e-4          # the seed: k = 0 at the traced z
+        # the fold at exactly this value: the root in Z of k on the line of constant u
+        out[key] = cont.fold_on_line(seed.z, cont.par.u(value), 1.0, 0.0, seed.value, seed.solution, seed.dF_dv)
     lam, tau = out["membrane.tension"], out["coat.line_tension"]
-    assert abs(lam.param / 0.02 - 1) < 1e-5 and abs(tau.param) < 1e-4
-    assert abs(lam.value / tau.value - 1) < 1e-7
+    assert lam.param == 0.02 and tau.param == 0.0
+    # (Z itself is a flat root there: the area is stationary in Z along the line, so compare areas)
+    assert abs(lam.value / tau.value - 1) < 1e-9
     assert abs(folds["minimum"].value / tau.value - 1) < 2e-6
 
 
