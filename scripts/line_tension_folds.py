@@ -92,8 +92,8 @@ def continued(args):
         if args.check:
             r = folds_at(args.config, tau, args.start, dict(casmem_set(args.set)))
             to, tc = r["open"], r["closed"]
-            rel = [f"{a[0] / t.value - 1:.1e}" if a is not None and t is not None else "-"
-                   for a, t in ((o, to), (cl, tc))]
+            rel = [(f"{a[0] / t.value - 1:.1e}" + ("" if t.method == "stiffness root" else f" ({t.method})"))
+                   if a is not None and t is not None else "-" for a, t in ((o, to), (cl, tc))]
             row += f" {'-' if to is None else f'{to.value:,.3f}'} | {'-' if tc is None else f'{tc.value:,.3f}'} | " \
                    f"{', '.join(rel)} |"
         print(row, flush=True)

@@ -168,3 +168,22 @@ def test_the_continued_coordinates():
     assert lam.du(0.01, 0.02) == math.log(2.0)
     assert tau.u(0.0) == 0.0 and tau.value(tau.u(2.5)) == 2.5 and tau.du(1.0, 3.0) == 2.0
     assert np.allclose(tau.us([0.0, 1.0]), [0.0, 1.0 / fcmod.TAU_SCALE])
+
+
+@pytest.mark.slow
+def test_the_cusp_in_tau_is_the_tension_cusp_at_that_tau():
+    """Below the tension cusp of tau = 0 (lambda0 = 0.012 < 0.0123 pN/nm) a line tension makes
+    the snapthrough: the tau curve (seeded at tau = 0.3 pN) has its cusp at the smallest tau
+    with folds, tau_c (measured 0.0929391 pN). The independent truth: the tension fold curve at
+    fixed tau = tau_c (a continuation in log lambda0, seeded at 0.02 pN/nm) must have its cusp at
+    lambda0 = 0.012 and the same coat area (measured 4e-11 and 2e-10)."""
+    c = casmem.fold_curve(CONFIG, {"membrane.tension": 0.012, "coat.line_tension": 0.3, "scan.start": 5000.0},
+                          parameter="coat.line_tension", stop=0.6)
+    assert c.status == "ok" and c.cusp is not None, c.message
+    tau_c = c.cusp.line_tension_pN
+    assert 0.0 < tau_c < 0.3
+    assert all(p.line_tension_pN > tau_c * (1 - 1e-9) for p in c.points)
+    t = casmem.fold_curve(CONFIG, {"coat.line_tension": tau_c, "scan.start": 3000.0})
+    assert t.cusp is not None, t.message
+    assert abs(t.cusp.tension_pN_per_nm / 0.012 - 1) < 1e-8
+    assert abs(t.cusp.coat_area_nm2 / c.cusp.coat_area_nm2 - 1) < 1e-7
