@@ -116,6 +116,7 @@ def test_the_tau_curve_has_no_cusp_above_the_tension_cusp(short_curve):
         assert all(b < a for a, b in zip(areas, areas[1:]))
 
 
+@pytest.mark.slow      # (~25-45 s: two traced S-curves under the error control)
 def test_the_tau_curve_ends_agree_with_independent_traces(short_curve):
     """The curve's folds at tau = 0.3 pN (its located end points) against the traced folds at
     that tau; the traced folds (a secant on the held problem's stiffness) are accurate to ~1e-6
@@ -127,6 +128,7 @@ def test_the_tau_curve_ends_agree_with_independent_traces(short_curve):
         assert abs(ends[name].tip_curvature_per_nm / traced[turn].tip_curvature_per_nm - 1) < 2e-5, name
 
 
+@pytest.mark.slow      # (~25-45 s: two traced S-curves under the error control)
 def test_at_tau_zero_the_curve_meets_the_tension_fold_curve():
     """The fold points of the tau curve at tau = 0 and of the tension curve at lambda0 = 0.02
     are the same two folds: each is a root of the stiffness in its own parameter at the traced
