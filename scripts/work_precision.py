@@ -384,10 +384,44 @@ def reference_summary(ref: dict) -> dict:
 
 
 # ============================================================================ errors of a scan
-def scan_errors(rows: list, folds: list, ref: dict) -> dict:
-    """A scan's worst relative error per output over its rows (against the reference's rows;
-    a stop row against the stop table at its own value), its fold areas and its neck stop."""
-    from casmem.verify.reference import relative_errors
+def output_floors(raw: dict) -> dict:
+    """The absolute floors solver.accuracy's relative error has (casmem.solvers.accuracy.FLOORS,
+    in the rows' units): H(0) 1e-4 1/nm, lengths 1 nm, energies a sphere's bending energy
+    8 pi kappa = 4 pi k of the bare membrane (in kBT), the force 1 pN. The errors here are
+    measured as the tolerance defines them, for casmem and the baseline alike."""
+    import casmem
+    from casmem.solvers.accuracy import FLOORS
+    sc = casmem.scene(raw)
+    sphere = 4.0 * np.pi * float(sc.get("membrane.bending_rigidity")) / float(sc.kbt)
+    unit = {"1/nm": 1.0, "nm": 1.0, "pN": 1.0, "sphere": sphere}
+    name = {"tip_curvature": "tip_curvature_per_nm", "tip_height": "tip_height_nm", "neck_radius": "neck_radius_nm",
+            "force": "force_pN"}
+    out = {name.get(k, f"{k}_kBT"): v * unit[u] for k, (v, u) in FLOORS.items()}
+    out["edge_radius_nm"] = 1.0
+    return out
+
+
+def floored_errors(row: dict, ref: dict, floors: dict) -> dict:
+    """|row - ref| / max(|ref|, floor) per output present in both (inf where in one only)."""
+    out = {}
+    for k in ROW_OUTPUTS:
+        a, b = row.get(k), ref.get(k)
+        a = None if a in ("", None) else float(a)
+        b = None if b in ("", None) else float(b)
+        if a is None and b is None:
+            continue
+        if a is None or b is None or not np.isfinite(a) or not np.isfinite(b):
+            out[k] = float("inf")
+        else:
+            den = max(abs(b), floors.get(k, 0.0))
+            out[k] = abs(a - b) / den if den > 0 else (0.0 if a == b else float("inf"))
+    return out
+
+
+def scan_errors(rows: list, folds: list, ref: dict, floors: dict) -> dict:
+    """A scan's worst error per output over its rows (relative with solver.accuracy's floors:
+    `output_floors`; against the reference's rows; a stop row against the stop table at its own
+    value), its fold areas and its neck stop."""
     by_value = {float(r["scan_value"]): r["outputs"] for r in ref["rows"]}
     keys = np.array(sorted(by_value))
     worst, where, compared, unmatched = {}, {}, 0, []
@@ -414,7 +448,7 @@ def scan_errors(rows: list, folds: list, ref: dict) -> dict:
                 unmatched.append({"scan_value": v, "why": "no reference at this value"})
                 continue
             target = by_value[float(keys[i])]
-        err = relative_errors(r, target, ROW_OUTPUTS)
+        err = floored_errors(r, target, floors)
         compared += 1
         for k, e in err.items():
             if e >= worst.get(k, -1.0):
@@ -589,11 +623,12 @@ def measure(names, args, cache: Path, log) -> dict:
     res = {"scenes": {}}
     tmp = Path(tempfile.mkdtemp(prefix="work_precision-"))
     try:
-        refs = {}
+        refs, floors = {}, {}
         for name in names:
             raw = raw_config(name, quick)
             log(f"reference: {name}")
             refs[name] = reference(name, raw, quick, cache, log)
+            floors[name] = output_floors(raw)
             res["scenes"][name] = {"label": SCENES[name]["label"], "config": raw,
                                    "values": len(scan_values(raw)),
                                    "reference": {k: v for k, v in refs[name].items() if k != "rows"},
@@ -635,7 +670,7 @@ def measure(names, args, cache: Path, log) -> dict:
                         if which == "full":
                             keep["rows"] = len(out["rows"])
                             if not m["full"]:         # errors from the first run (deterministic)
-                                e = scan_errors(out["rows"], out["folds"], refs[name])
+                                e = scan_errors(out["rows"], out["folds"], refs[name], floors[name])
                                 m["errors"] = e
                                 m["rows"] = len(out["rows"])
                                 for k in ("mesh", "notes", "events", "status", "stopped_by", "solves"):
@@ -715,9 +750,11 @@ def report(res: dict, args) -> str:
          f"repeats (runs longer than {args.long:g} s once). Times: wall seconds of whole processes "
          "(`python -m casmem run CONFIG --no-plots`; the baseline's own child process); per step: "
          "(scan - its first two values) / (rows - 2).", "",
-         "Errors: the worst relative error |q / q_ref - 1| over the scan's rows and the outputs each row "
-         "reports (H(0), z(0), neck and edge radii, energies; a stop row against the reference at its own "
-         "value), and over the fold areas; the neck stop apart (its area against the coat area where the "
+         "Errors: the worst error over the scan's rows and the outputs each row reports, as solver.accuracy "
+         "defines it: |q - q_ref| / max(|q_ref|, floor), floors 1e-4 1/nm for H(0), 1 nm for lengths, a "
+         "sphere's bending energy 8 pi kappa for energies, 1 pN for the force ("
+         "H(0), z(0), neck and edge radii, energies; a stop row against the reference at its own "
+         "value), and over the fold areas (relative); the neck stop apart (its area against the coat area where the "
          "converged neck is exactly the threshold, and its miss of the threshold in nm). "
          "Equal error: the cheapest baseline run whose worst error is no larger.", ""]
     if c.get("noisy"):
