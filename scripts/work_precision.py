@@ -401,27 +401,11 @@ def output_floors(raw: dict) -> dict:
     return out
 
 
-def floored_errors(row: dict, ref: dict, floors: dict) -> dict:
-    """|row - ref| / max(|ref|, floor) per output present in both (inf where in one only)."""
-    out = {}
-    for k in ROW_OUTPUTS:
-        a, b = row.get(k), ref.get(k)
-        a = None if a in ("", None) else float(a)
-        b = None if b in ("", None) else float(b)
-        if a is None and b is None:
-            continue
-        if a is None or b is None or not np.isfinite(a) or not np.isfinite(b):
-            out[k] = float("inf")
-        else:
-            den = max(abs(b), floors.get(k, 0.0))
-            out[k] = abs(a - b) / den if den > 0 else (0.0 if a == b else float("inf"))
-    return out
-
-
 def scan_errors(rows: list, folds: list, ref: dict, floors: dict) -> dict:
     """A scan's worst error per output over its rows (relative with solver.accuracy's floors:
     `output_floors`; against the reference's rows; a stop row against the stop table at its own
     value), its fold areas and its neck stop."""
+    from casmem.verify.reference import relative_errors
     by_value = {float(r["scan_value"]): r["outputs"] for r in ref["rows"]}
     keys = np.array(sorted(by_value))
     worst, where, compared, unmatched = {}, {}, 0, []
@@ -448,7 +432,7 @@ def scan_errors(rows: list, folds: list, ref: dict, floors: dict) -> dict:
                 unmatched.append({"scan_value": v, "why": "no reference at this value"})
                 continue
             target = by_value[float(keys[i])]
-        err = floored_errors(r, target, floors)
+        err = relative_errors(r, target, ROW_OUTPUTS, floors)
         compared += 1
         for k, e in err.items():
             if e >= worst.get(k, -1.0):

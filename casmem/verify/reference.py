@@ -440,9 +440,11 @@ def fine_reference(config, values: Sequence[float], mesh: tuple = (480, 6), para
     return out
 
 
-def relative_errors(row: dict, ref: dict, outputs: Sequence[str] = OUTPUTS) -> dict:
-    """|row / ref - 1| per output present (a number) in both; an output present in one only
-    (a neck the other does not have) is inf; absent from both is left out."""
+def relative_errors(row: dict, ref: dict, outputs: Sequence[str] = OUTPUTS,
+                    floors: Optional[dict] = None) -> dict:
+    """|row - ref| / max(|ref|, floor) per output present (a number) in both (floors: output ->
+    absolute floor, none by default: |row / ref - 1|); an output present in one only (a neck the
+    other does not have) is inf; absent from both is left out."""
     out = {}
     for k in outputs:
         a, b = row.get(k), ref.get(k)
@@ -450,10 +452,11 @@ def relative_errors(row: dict, ref: dict, outputs: Sequence[str] = OUTPUTS) -> d
         b = None if b in ("", None) else float(b)
         if a is None and b is None:
             continue
+        den = max(abs(b), (floors or {}).get(k, 0.0)) if b is not None else 0.0
         if a is None or b is None or not np.isfinite(a) or not np.isfinite(b):
             out[k] = float("inf")
-        elif b == 0.0:
+        elif den == 0.0:
             out[k] = 0.0 if a == 0.0 else float("inf")
         else:
-            out[k] = abs(a / b - 1.0)
+            out[k] = abs(a - b) / den
     return out
