@@ -252,10 +252,11 @@ def test_casmem_check_covers_vesicles(tmp_path):
     ({"geometry": "vesicle", "scan": {"parameter": "membrane.tension", "start": 0.1, "stop": 0.2}}, "scan.parameter"),
     ({"geometry": "sphere"}, "geometry"),
     ({"membrane": {"spontaneous_curvature": 0.01}}, "membrane.spontaneous_curvature"),
-    # the patch's coat-edge terms (issue 21) are not built on a vesicle
-    ({"geometry": "vesicle", "coat": {"line_tension": 1.0}}, "coat.line_tension"),
-    ({"geometry": "vesicle", "coat": {"gaussian_modulus": -10.0}}, "coat.gaussian_modulus"),
-    ({"geometry": "vesicle", "scan": {"parameter": "coat.line_tension", "start": 0.0, "stop": 1.0}}, "scan.parameter"),
+    # the coat's edge terms (issue 21) on a vesicle without a coat (coat.area not given: 0) have no edge
+    ({"geometry": "vesicle", "coat": {"line_tension": 1.0}}, "coat.line_tension: set, but the vesicle has no coat"),
+    ({"geometry": "vesicle", "coat": {"gaussian_modulus": -10.0}}, "coat.gaussian_modulus: set, but the vesicle has no coat"),
+    ({"geometry": "vesicle", "scan": {"parameter": "coat.line_tension", "start": 0.0, "stop": 1.0}},
+     "coat.line_tension: set, but the vesicle has no coat"),
 ])
 def test_vesicle_inputs_that_do_not_apply_are_refused(cfg, fragment):
     with pytest.raises(casmem.ConfigError, match=fragment.replace(".", r"\.")):

@@ -186,9 +186,9 @@ VESICLE_ONLY = ("membrane.spontaneous_curvature", "vesicle.area", "vesicle.reduc
 _NUMERIC = tuple(k for k, v in SCHEMA.items()
                  if v.kind is float and not k.startswith(("scan.", "solver.", "mesh.", "sweep.")))
 SCANNABLE = tuple(k for k in _NUMERIC if k not in VESICLE_ONLY)          # a patch's
-# the coat-edge terms of the patch (issue 21's terms) that the vesicle's NLP does not build yet
-NOT_ON_VESICLES = ("coat.line_tension", "coat.gaussian_modulus", "membrane.gaussian_modulus")
-VESICLE_SCANNABLE = tuple(k for k in _NUMERIC if k not in PATCH_ONLY + NOT_ON_VESICLES)    # a vesicle's
+# the coat's keys that act only through its edge or its profile: on a vesicle, only with a coat
+COAT_EDGE_TERMS = ("coat.line_tension", "coat.gaussian_modulus")
+VESICLE_SCANNABLE = tuple(k for k in _NUMERIC if k not in PATCH_ONLY)    # a vesicle's
 
 
 def _is_group(key: str) -> bool:
@@ -368,12 +368,6 @@ def _geometry_check(c: dict, given: set) -> None:
             why = ("a vesicle's tension and pressure are the multipliers of its area and volume (outputs); set "
                    "vesicle.area and vesicle.reduced_volume" if vesicle else "it applies to geometry: vesicle only")
             raise ConfigError(f"{key}: set, but geometry is {c['geometry']}: {why}")
-    if vesicle:
-        for key in NOT_ON_VESICLES:
-            if c[key] != SCHEMA[key].default:
-                raise ConfigError(f"{key}: set, but geometry is vesicle: the coat edge's line tension and a Gaussian "
-                                  "modulus are built for patches only (a uniform kbar on a closed surface adds "
-                                  "the constant 4 pi kbar)")
     if vesicle and "coat.area" not in given:
         c["coat.area"] = 0.0
     par = c["scan.parameter"]
@@ -494,6 +488,11 @@ def _vesicle_cross_check(c: dict) -> None:
     area = min(ends) if par == "vesicle.area" else c["vesicle.area"]
     if coat >= area:
         raise ConfigError(f"coat.area: a {coat:g} nm^2 coat does not fit on the vesicle (vesicle.area {area:g} nm^2)")
+    for key in COAT_EDGE_TERMS:         # (a patch's default coat is there; a vesicle's only if given)
+        if coat <= 0 and (par == key or c[key] != SCHEMA[key].default):
+            raise ConfigError(f"{key}: set, but the vesicle has no coat (coat.area 0), so it would be ignored: "
+                              "give coat.area (the domain whose edge and profile it acts on; membrane."
+                              "gaussian_modulus is the membrane's, 4 pi kbar on a closed surface)")
     methods.validate(c)                 # the rules of the scan method (casmem.model.methods; geometry-aware)
     if par == "vesicle.reduced_area_difference" and c["vesicle.reduced_area_difference"] is None:
         c["vesicle.reduced_area_difference"] = c["scan.start"]      # the bilayer-coupling model, scanned

@@ -8,9 +8,10 @@ a / (2 pi R0^2), energies E* = E / (2 pi k0). With dA = 2 pi R0^2 dalpha,
 
 W = k (H - C)^2 + kbar K with k twice the usual kappa (ENERGY_CONVENTION), plus the line
 tension's 2 pi r(a_coat) tau at the coat edge. A uniform kbar is a boundary term (Gauss-Bonnet:
-int K dA = 2 pi (1 - cos psi_edge), 0 for the flat patch edge), so only the Gaussian modulus's
-step under the coat is a term of the minimized energy (docs/model.md). Every function takes
-numpy arrays or CasADi expressions alike.
+int K dA = 2 pi (1 - cos psi_edge), 0 for the flat patch edge, 4 pi on a closed surface), so only
+the Gaussian modulus's step under the coat is a term of the minimized energy (docs/model.md); a
+closed vesicle reports the bare kbar's constant 4 pi kbar_bare in its Gaussian energy. Every
+function takes numpy arrays or CasADi expressions alike.
 
 `REGISTRY` lists the terms. Both transcriptions (casmem.transcription.interval, which the IPOPT
 NLP and the Newton path's condensed form are built from) and Problem.read sum them from it,
@@ -54,6 +55,9 @@ def gaussian_curvature_density(dpsi, sin_psi, x):
     return dpsi * sin_psi / x
 
 
+CLOSED_SURFACE_GAUSS_BONNET = 2.0     # int K dalpha = int K dA / (2 pi R0^2) = 4 pi / (2 pi): a sphere's topology
+
+
 def line_tension_energy(tau, x_coat_edge):
     """tau~ x(a_coat) = 2 pi r(a_coat) tau / (2 pi k0): the line tension's energy, tau~ = tau R0 / k0."""
     return tau * x_coat_edge
@@ -68,6 +72,7 @@ def volume_density(x, sin_psi):
 # --- the registry ------------------------------------------------------------------------------
 AREA = "area"     # Term.where: a density per unit alpha, integrated over the patch
 EDGE = "edge"     # Term.where: a value at the patch edge's node (the last material node)
+CLOSED = "closed"   # Term.where: a constant of a closed surface's topology (value(None, par)), vesicles only
 # (or the name of a per-interval selector in the parameter table, casmem.transcription.
 # parameters: 1 on the interval that ends at the node meant, e.g. the coat edge's)
 
@@ -85,7 +90,8 @@ class Term:
     is zero (and not built); reads: the parameters `value` reads besides the coefficient (a
     term left out reports its measure, e.g. the volume without the pressure term, only if it
     reads none).
-    cost: minimized; total: in the reported total energy; reported: an energy_<name>_kBT output."""
+    cost: minimized; total: in the reported total energy; reported: an energy_<name>_kBT output
+    (True), or the name of the term whose reported energy it adds to (a part of that term)."""
     name: str
     where: str
     value: Callable
@@ -95,7 +101,7 @@ class Term:
     reads: tuple = ()
     cost: bool = True
     total: bool = True
-    reported: bool = True
+    reported: object = True        # bool, or another term's name
 
     @property
     def measure_name(self) -> str:
@@ -124,17 +130,27 @@ REGISTRY = (
     # the term is the step times int S K dalpha (its measure: dE*/dkbar_coat by the envelope theorem)
     Term("gaussian", AREA, lambda f, par: f.coat * gaussian_curvature_density(f.dpsi, sin(f.psi), f.x),
          coefficient="kbar_step", measure="coat_gaussian_curvature", needs="gaussian"),
+    # the bare kbar's part on a closed surface, kbar_bare int K dalpha = 2 kbar_bare (Gauss-Bonnet, exact):
+    # a constant of the topology, so not minimized (the quadrature's gradient of int K is not zero);
+    # reported in energy_gaussian, which is then int kbar K dA; on a patch the part is 0 (flat edge)
+    Term("gaussian_uniform", CLOSED, lambda f, par: CLOSED_SURFACE_GAUSS_BONNET, coefficient="kbar_bare",
+         measure="closed_gauss_bonnet", needs="vesicle", cost=False, reported="gaussian"),
     # 2 pi r tau at the coat edge's material node (sharp: the node a selector parameter picks)
     Term("line_tension", "coat_edge_node", lambda n, par: n.x, coefficient="line_tension",
          measure="coat_edge_radius", needs="line_tension"),
 )
-TERMS = tuple(t.name for t in REGISTRY if t.reported) + ("total",)   # energy_kBT keys
+TERMS = tuple(t.name for t in REGISTRY if t.reported is True) + ("total",)   # energy_kBT keys
 
 
 def reported(values: dict) -> dict:
-    """The reported energies from the terms' values: those with `reported`, and total (the
-    terms with `total`, summed in registry order); a term missing from `values` is left out."""
-    out = {t.name: values[t.name] for t in REGISTRY if t.reported and t.name in values}
+    """The reported energies from the terms' values: those with `reported` (a part added to the
+    term it names), and total (the terms with `total`, summed in registry order); a term missing
+    from `values` is left out."""
+    out = {}
+    for t in REGISTRY:
+        if t.reported and t.name in values:
+            key = t.name if t.reported is True else t.reported
+            out[key] = values[t.name] if key not in out else out[key] + values[t.name]
     total = None
     for t in REGISTRY:
         if t.total and t.name in values:

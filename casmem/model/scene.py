@@ -118,8 +118,9 @@ class Scene:
         """A vesicle in its own units: lengths in R0 = sqrt(A / 4 pi) (so alpha runs from 0 to 2
         and every vesicle of the same reduced volume and c0 is one dimensionless problem), the
         coat's edge as sharp in nm^2 as on a patch (gamma per unit alpha of R0_NM), no edge
-        tension or pressure (both are multipliers). Without a coat (coat.area 0) the coat's C0
-        and k are the membrane's, so the coat switch multiplies zero."""
+        tension or pressure (both are multipliers). Without a coat (coat.area 0) the coat's C0,
+        k and kbar are the membrane's, so the coat switch multiplies zero (and the coat edge's
+        line tension has no edge: its selector is 0)."""
         area = self.get("vesicle.area")
         R0 = math.sqrt(area / (4.0 * math.pi))
         k0 = self.k_bare
@@ -131,6 +132,8 @@ class Scene:
             gamma=self.get("coat.edge_sharpness") * (R0 / R0_NM) ** 2,
             c0=self.get("coat.spontaneous_curvature") * R0 if coat > 0 else c_bare,
             k_ratio=self.k_coat / k0 if coat > 0 else 1.0, lam0=0.0, pressure=0.0, k_bare=k0, R0=R0,
+            kbar_bare=self.kbar_bare / k0, kbar_coat=(self.kbar_coat if coat > 0 else self.kbar_bare) / k0,
+            line_tension=self.get("coat.line_tension") * R0 / k0,
             c_bare=c_bare, volume=2.0 * self.get("vesicle.reduced_volume") / 3.0,
             area_difference=float("nan") if m is None else 2.0 * m)
 
@@ -148,9 +151,10 @@ class Scene:
         if scan == "membrane.gaussian_modulus" and self.get("coat.gaussian_modulus") is not None:
             gaussian = True
         line_tension = self.get("coat.line_tension") != 0.0 or scan == "coat.line_tension"
-        if self.vesicle:     # (a Gaussian step and a line tension are a patch's: refused on a vesicle by the config)
+        if self.vesicle:     # the coat's terms only with a coat (a uniform kbar: a constant, no flag)
             coated = self.get("coat.area") > 0 or scan == "coat.area"
             return {"pressure": False, "rigidity": coated and rigidity, "load": self.get("load.type"),
+                    "gaussian": coated and gaussian, "line_tension": coated and line_tension,
                     "vesicle": True, "area_difference": self.get("vesicle.reduced_area_difference") is not None}
         return {"pressure": pressure, "rigidity": rigidity, "load": self.get("load.type"),
                 "gaussian": gaussian, "line_tension": line_tension}

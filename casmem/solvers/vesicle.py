@@ -121,8 +121,8 @@ class VesicleSceneSolver(SceneSolver):
             if not spec.adapt or vesicle_drift(sol) <= tol:
                 break
             nodes = self._nodes(scene, Meridian.of(sol))
-            p = sol.p.copy()
-            p[self.problem.param_slices["alpha_nodes"]] = nodes
+            # (the node parameters made for the new nodes: the coat edge's selector moves with them)
+            p = self.problem.parameter_vector_from(self.problem, sol.p, nodes)
             self.stats["ipopt"] += 1
             nxt = self.ipopt.solve(p, *self.problem.transfer(sol, nodes))
             if not nxt.converged:

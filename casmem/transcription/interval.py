@@ -107,7 +107,7 @@ class IntervalModel:
         """The nodes the terms (every: all, else the minimized ones present) are evaluated at:
         energy.EDGE and names of per-interval selector parameters (casmem.model.energy.Term.where;
         a selector only with its term present: the parameter is not in an NLP without it)."""
-        return tuple(dict.fromkeys(t.where for t in self._terms(every) if t.where != energy.AREA
+        return tuple(dict.fromkeys(t.where for t in self._terms(every) if t.where not in (energy.AREA, energy.CLOSED)
                                    and (t.where == energy.EDGE or self.structure.has(t.needs))))
 
     def measures(self, f: Optional[Fields], par: Callable, nodes: Optional[dict] = None,
@@ -117,7 +117,8 @@ class IntervalModel:
         the pressure term). Area terms: their integrals per interval, (n, 1), on the fields f.
         Node terms: their values at nodes[place] = (Node, weight), times the weight if it is
         not None (a selector: 1 on the interval that ends at that node). Either kind is left
-        out when f / the node is None."""
+        out when f / the node is None. A closed surface's constants (energy.CLOSED): their values,
+        on a vesicle only."""
         out = {}
         nodes = nodes or {}
         for t in self._terms(every):
@@ -127,6 +128,9 @@ class IntervalModel:
             if t.where == energy.AREA:
                 if f is not None:
                     out[key] = self.integrate(f.ds, t.value(f, par) * f.x)
+            elif t.where == energy.CLOSED:
+                if self.structure.vesicle:
+                    out[key] = t.value(None, par)
             elif t.where in nodes:
                 node, weight = nodes[t.where]
                 v = t.value(node, par)

@@ -93,6 +93,8 @@ TABLE = (
     # a closed vesicle (casmem.transcription.vesicle)
     Parameter("c_bare", "C R0, the membrane's own spontaneous curvature outside the coat", _scene("c_bare"),
               needs="vesicle", neutral=0.0),
+    Parameter("kbar_bare", "kbar_bare / k0, the membrane's Gaussian modulus (a closed surface's constant 2 kbar_bare)",
+              _scene("kbar_bare"), needs="vesicle"),
     Parameter("volume_target", "V / (2 pi R0^3) = 2 v / 3, the prescribed volume", _scene("volume"),
               needs="vesicle"),
     Parameter("area_difference_target", "int h dalpha = 2 m, the prescribed area difference (bilayer coupling)",

@@ -24,7 +24,11 @@ collocation_x, collocation_y, area (as the patch's), match (2), volume (V - V0 =
 in units of 2 pi R0^3), [area_difference: int h dalpha - 2 m = 0, the bilayer coupling],
 [load: a held displacement G - t = 0: the pole distance -(y_N0 + y_S0), or the reduced area
 difference m = int h dalpha / 2 (the tracer's handle, casmem.solvers.core.held)]. The cost is the
-interval model's area terms (casmem.model.energy.REGISTRY: k (h - c)^2); a vesicle has no edge.
+interval model's terms (casmem.model.energy.REGISTRY: k (h - c)^2, [the Gaussian modulus's step
+under the coat, (kbar_coat - kbar_bare) int S K dalpha], [the coat edge's line tension tau~ x at
+its node, picked by the same selector parameter as on the patch]); a vesicle has no edge, and
+the bare kbar's Gauss-Bonnet constant 2 kbar_bare is reported (in the Gaussian energy), not
+minimized.
 
 Multipliers (CasADi's Lagrangian f + lam.g, so dE*/dt = -lam for a constraint G - t):
 the area multipliers are the tension field lambda R0^2 / k (as on the patch), the volume's is
@@ -43,7 +47,7 @@ import numpy as np
 
 from . import parameters
 from .collocation import radau
-from .interval import IntervalModel
+from .interval import IntervalModel, Node
 from .nlp import AXIS_GUARD
 from .solution import Solution
 from .structure import Structure
@@ -75,18 +79,15 @@ class VesicleProblem:
         self.m, self.n = N // 2, N - N // 2
         self.tau = radau(d)[0]
         self.model = model = IntervalModel(st)
-        others = [p for p in model.node_places(every=True) if p != energy.EDGE]
-        if others:
-            raise ValueError(f"energy terms at the nodes {others} are not defined on a vesicle")
         self.load = model.load
         self.param_slices, self._np = parameters.layout(st)
         self._P = ca.MX.sym("P", self._np)
         V, f = self._variables()
-        per = model.measures(f["fields"], self.symbol, every=True)
-        measures = {k: ca.sum1(v) for k, v in per.items()}
+        per = model.measures(f["fields"], self.symbol, nodes=f["nodes"], every=True)
+        measures = {k: v if isinstance(v, float) else ca.sum1(v) for k, v in per.items()}
         measures["mean_curvature_integral"] = f["mh"]
         terms = model.terms(measures, self.symbol, every=True)
-        self.cost_terms = tuple(t for t in model.cost_terms if t.where == energy.AREA)
+        self.cost_terms = tuple(t for t in model.cost_terms if t.where != energy.EDGE)     # (no edge)
         cost = energy.cost({t.name: terms[t.name] for t in self.cost_terms})
         g = self._constraints(f, measures)
         self.nlp = {"x": V, "p": self._P, "f": cost, "g": g}
@@ -139,9 +140,22 @@ class VesicleProblem:
         # int K dA / (2 pi R0^2) = int psi' sin(psi) ds (Gauss-Bonnet: 2 on a closed surface)
         gk = ca.sum1(self.model.integrate(DS, F.dpsi * ca.sin(F.psi)))
         D = -(y0N + y0S)
-        return V, dict(X=X, Y=Y, PSI=PSI, DS=DS, Xf=ca.horzcat(Xs, X), Yf=ca.horzcat(Ys, Y), fields=F,
+        nodes = {place: (self._interval_ends(X, Y, y0N, D, an), self.symbol(place))
+                 for place in self.model.node_places(every=True) if place != energy.EDGE}
+        return V, dict(nodes=nodes, X=X, Y=Y, PSI=PSI, DS=DS, Xf=ca.horzcat(Xs, X), Yf=ca.horzcat(Ys, Y), fields=F,
                        a_start=a_start, a_end=a_end, tip_N=tip_N, tip_S=tip_S, mh=mh, gk=gk, D=D,
                        Dm=ca.DM(radau(d)[1].T))
+
+    def _interval_ends(self, X, Y, y0N, D, an) -> Node:
+        """The node at the end of each lab interval (nodes 1 .. N, in the lab frame from the first
+        pole, z = Y - y0N in half N and -Y - y0N in half S): what a selector-weighted node term
+        reads, as on the patch (casmem.transcription.nlp). Half S's row m + j ends at lab node
+        N - 1 - j; node N is the second pole."""
+        N, d, m = self.structure.intervals, self.structure.degree, self.m
+        rows_S = range(N - 2, m - 1, -1)                 # lab nodes m + 1 .. N - 1
+        x = ca.vertcat(X[0:m, d - 1], *[X[r, d - 1] for r in rows_S], ca.MX(0.0))
+        z = ca.vertcat(Y[0:m, d - 1] - y0N, *[-Y[r, d - 1] - y0N for r in rows_S], D)
+        return Node(x=x, y=z, alpha=an[1:])
 
     def _constraints(self, f, measures):
         F, X, PSI = f["fields"], f["X"], f["PSI"]

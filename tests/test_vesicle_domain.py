@@ -1,0 +1,177 @@
+"""A closed vesicle with a coat (a domain) under the coat's Gaussian-modulus step and the line
+tension at its edge (casmem.model.energy's `gaussian`, `gaussian_uniform` and `line_tension`
+terms on geometry: vesicle) against independent truths: Gauss-Bonnet on a closed surface (int K
+dA = 4 pi: a uniform kbar shifts the energy by exactly 4 pi kbar and moves no shape, a uniform
+offset of a kbar step likewise), the step's measure against its by-parts form, the envelope
+theorem (dE*/dtau = x(a_e) and dE*/dkbar_coat = int S K dalpha by central differences of the
+optimal energy), tau = 0 with the term built, and the shape equations with the line tension's
+jump conditions at the domain edge (casmem.verify.bvp_vesicle, line_tension).
+
+The scene: R0 = 100 nm (the default vesicle.area), v = 0.85, a domain of 10 % of the area at the
+first pole, C0 = 0 on both sides (the domain differs only through its edge and its kbar), k =
+320 pN nm (kappa = 160 pN nm)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import casmem
+from casmem.model.physics import coat_switch_derivative
+from casmem.solvers.scene_solver import SceneSolver
+from casmem.transcription.collocation import radau
+from casmem.transcription.nlp import problem_for
+from casmem.transcription.structure import structure_of
+
+R0 = 100.0
+AREA = 4.0 * math.pi * R0 ** 2
+KBT = 4.114
+DOMAIN = {"geometry": "vesicle", "vesicle.reduced_volume": 0.85, "coat.area": 0.1 * AREA,
+          "coat.spontaneous_curvature": 0.0, "solver.tol": 1e-12}
+
+
+def scene(**kw):
+    return casmem.scene({"geometry": "vesicle"}, set={k: v for k, v in dict(DOMAIN, **kw).items()
+                                                       if k != "geometry"})
+
+
+def solved(**kw):
+    sc = scene(**kw)
+    ss = SceneSolver(sc)
+    sol = ss.solve(sc)
+    assert sol.converged, sol.message
+    return sc, ss, sol
+
+
+def warm(ss, sc, base):
+    """sc solved warm from base (the same branch, IPOPT)."""
+    sol = ss.solve(sc, warm=base)
+    assert sol.converged, sol.message
+    return sol
+
+
+def radau_integral(sol, values):
+    """int f dalpha = sum_i ds_i sum_j w_j f_ij x_ij on a vesicle Solution's Radau points (values: f
+    at the first pole, the points in lab order, the second pole, like sol.x). The lab order is half
+    N's intervals, then half S's reversed (each interval's points reversed, the matching node
+    shared): casmem.transcription.vesicle.VesicleProblem.lab."""
+    d, N = sol.degree, sol.structure.intervals
+    m, n = N // 2, N - N // 2
+    w = radau(d)[4]
+    ds = sol.w[problem_for(sol.structure).var_slices["ds"]]
+    fx = (values * sol.x)[1:-1]
+    half_n = fx[:m * d].reshape(m, d)
+    half_s = fx[m * d - 1:].reshape(n, d)[:, ::-1]          # row j: the NLP's row N - 1 - j
+    return float(np.sum(ds[:m] * (half_n @ w)) + np.sum(ds[N - 1 - np.arange(n)] * (half_s @ w)))
+
+
+# ------------------------------------------------------------------ config and structure
+def test_the_coat_terms_are_built_on_a_vesicle_with_a_coat():
+    """A coat's line tension and Gaussian step build their terms on a vesicle, a uniform kbar
+    (no step) builds none (its energy is a constant); without a coat they are refused (no edge)."""
+    assert structure_of(scene(**{"coat.line_tension": 1.0})).line_tension
+    assert structure_of(scene(**{"coat.gaussian_modulus": -50.0})).gaussian
+    st = structure_of(scene(**{"membrane.gaussian_modulus": -100.0}))
+    assert st.vesicle and not st.gaussian and not st.line_tension
+    assert structure_of(scene(**{"scan.parameter": "coat.line_tension", "scan.start": 0.0,
+                                 "scan.stop": 10.0})).line_tension
+    for key, value in (("coat.line_tension", 1.0), ("coat.gaussian_modulus", -50.0)):
+        with pytest.raises(casmem.ConfigError, match=f"{key}: set, but the vesicle has no coat"):
+            casmem.scene({"geometry": "vesicle", "coat": {key.split(".")[1]: value}})
+
+
+# ------------------------------------------------------------------ Gauss-Bonnet
+def test_a_uniform_kbar_shifts_a_vesicle_by_exactly_4_pi_kbar_and_moves_no_shape():
+    """kbar = -100 pN nm everywhere, with a line tension at the domain edge: the same meridian bit
+    for bit (the Gauss-Bonnet constant is not minimized) and energy_gaussian = energy_total shift
+    = 4 pi kbar exactly; the discrete int K dA / 4 pi on the solution is 1 (measured 5e-13)."""
+    _, _, s0 = solved(**{"coat.line_tension": 3.0})
+    sc1, _, s1 = solved(**{"coat.line_tension": 3.0, "membrane.gaussian_modulus": -100.0})
+    assert np.array_equal(s0.w, s1.w)
+    dim = sc1.dimensionless()
+    shift = 4.0 * math.pi * (-100.0) / KBT                            # kBT
+    to_kbt = dim.energy_unit_pN_nm / KBT
+    assert abs(s1.energies["gaussian"] * to_kbt - shift) < 1e-12 * abs(shift)
+    assert abs((s1.energies["total"] - s0.energies["total"]) * to_kbt - shift) < 1e-11 * abs(shift)
+    assert abs(s1.vesicle["gauss_bonnet"] - 1.0) < 1e-10
+
+
+@pytest.fixture(scope="module")
+def step():
+    return solved(**{"membrane.gaussian_modulus": -100.0, "coat.gaussian_modulus": -20.0})
+
+
+def test_a_kbar_step_moves_the_shape_only_through_the_step(step):
+    """The same step kbar_coat - kbar_bare = 80 pN nm offset by +60 pN nm on both sides: the same
+    meridian (bit for bit) and the energy shifted by exactly 4 pi 60 pN nm; the step itself moves
+    the shape (against the uniform kbar: H(0) changes by 9 %). energy_gaussian is the
+    whole int kbar K dA = 4 pi kbar_bare + (kbar_coat - kbar_bare) int S K dA."""
+    sc, _, sol = step
+    _, _, off = solved(**{"membrane.gaussian_modulus": -40.0, "coat.gaussian_modulus": 40.0})
+    assert np.array_equal(sol.w, off.w)
+    dim = sc.dimensionless()
+    assert abs((off.energies["total"] - sol.energies["total"]) * dim.k_bare - 2.0 * 60.0) < 1e-12 * 120.0
+    M = sol.energies["coat_gaussian_curvature"]
+    assert sol.energies["gaussian"] == pytest.approx(2.0 * dim.kbar_bare + (dim.kbar_coat - dim.kbar_bare) * M,
+                                                     rel=1e-14)
+    _, _, uni = solved(**{"membrane.gaussian_modulus": -100.0})
+    assert abs(sol.tip_curvature / uni.tip_curvature - 1.0) > 1e-2
+
+
+def test_the_step_measure_is_its_by_parts_form_and_dE_dkbar_coat(step):
+    """int S K dalpha (the step's measure, K at the Radau points) against its by-parts form
+    -int (1 - cos psi) S' dalpha (S (1 - cos psi) vanishes at both poles: S = 0 at the second,
+    1 - cos psi = 0 at the first), and dE*/dkbar_coat by central differences of the optimal energy
+    (step 0.2 pN nm, warm: the difference's h^2 error, measured 3.9e-7 at 0.5 pN nm). The by-parts quadrature of the sharp S' (gamma = 500 per unit alpha)
+    converges to M: measured 1.0e-7 at 120 x 4, 1.4e-9 at 240 x 4, 6e-10 at 120 x 6 (M itself
+    moves by 1e-10)."""
+    sc, ss, sol = step
+    dim = sc.dimensionless()
+    M = sol.energies["coat_gaussian_curvature"]
+    dS = coat_switch_derivative(sol.alpha, dim.alpha0, dim.gamma)
+    by_parts = -radau_integral(sol, (1.0 - np.cos(sol.psi)) * dS)
+    assert abs(M - by_parts) < 3e-7 * abs(M), (M, by_parts)
+    h = 0.2
+    E = {sg: warm(ss, sc.with_value("coat.gaussian_modulus", -20.0 + sg * h), sol).energies["total"]
+         for sg in (1, -1)}
+    slope = (E[1] - E[-1]) / (2 * h / dim.k_bare)
+    assert abs(slope / M - 1) < 2e-7, (slope, M)
+
+
+# ------------------------------------------------------------------ the line tension
+@pytest.fixture(scope="module")
+def line():
+    return solved(**{"coat.line_tension": 5.0})
+
+
+def test_the_line_tension_energy_is_2_pi_r_tau_at_the_domain_edge_and_its_envelope(line):
+    """energy_line_tension = 2 pi r(a_e) tau with r read off the meridian at the domain edge's
+    node (a mesh node sits on it), and dE/dtau = 2 pi r(a_e) by central differences of the
+    optimal energy in tau (5 pN +- 0.005 pN, warm): the difference's h^2 error, measured 1.8e-6,
+    4.5e-7, 1.1e-7, 2.8e-8 at h = 0.04, 0.02, 0.01, 0.005 pN."""
+    sc, ss, sol = line
+    a0 = sc.dimensionless().alpha0
+    i = int(np.argmin(np.abs(sol.alpha - a0)))
+    assert abs(sol.alpha[i] - a0) < 1e-14
+    r_e = sol.x[i] * R0                                               # nm
+    dim = sc.dimensionless()
+    e_line = sol.energies["line_tension"] * dim.energy_unit_pN_nm      # pN nm
+    assert abs(e_line - 2.0 * math.pi * r_e * 5.0) < 1e-12 * e_line
+    h = 0.005
+    E = {sg: warm(ss, sc.with_value("coat.line_tension", 5.0 + sg * h), sol).energies["total"]
+         * dim.energy_unit_pN_nm for sg in (1, -1)}
+    slope = (E[1] - E[-1]) / (2 * h)                                   # nm
+    assert abs(slope / (2.0 * math.pi * r_e) - 1.0) < 1e-7, (slope, 2 * math.pi * r_e)
+
+
+def test_tau_zero_with_the_term_built_is_the_vesicle_without_it():
+    """A scan of coat.line_tension from 0 builds the term; at tau = 0 its solution is the one
+    without it (measured: the same meridian bit for bit; asserted to 1e-12)."""
+    _, _, s0 = solved()
+    sc1, _, s1 = solved(**{"scan.parameter": "coat.line_tension", "scan.start": 0.0, "scan.stop": 10.0})
+    assert s1.structure.line_tension and not s0.structure.line_tension
+    assert s1.energies["line_tension"] == 0.0
+    assert abs(s1.tip_curvature / s0.tip_curvature - 1.0) < 1e-12
+    assert np.max(np.abs(s1.x - s0.x)) < 1e-12 and np.max(np.abs(s1.y - s0.y)) < 1e-12
+    assert abs(s1.energies["total"] / s0.energies["total"] - 1.0) < 1e-12
