@@ -175,3 +175,50 @@ def test_tau_zero_with_the_term_built_is_the_vesicle_without_it():
     assert abs(s1.tip_curvature / s0.tip_curvature - 1.0) < 1e-12
     assert np.max(np.abs(s1.x - s0.x)) < 1e-12 and np.max(np.abs(s1.y - s0.y)) < 1e-12
     assert abs(s1.energies["total"] / s0.energies["total"] - 1.0) < 1e-12
+
+
+def test_a_domain_with_line_tension_against_the_shape_equations_with_the_jump(line):
+    """The vesicle BVP with the line tension's jump conditions at the domain edge (casmem.verify.
+    bvp_vesicle, line_tension: [L] = tau~ sin psi, [lam] = tau~ cos psi / x, started from the NLP's
+    meridian): H at both poles, the bending and line energies, the tension inside and outside the
+    domain (each side of the jump, against the NLP's tension field at its pole) and the pressure.
+    Measured at 120 x 4, tau = 5 pN: H(0) 7e-7 and 3e-7 (4e-8 and 2e-8 at 240 x 4: h^4), energies
+    1e-11, tensions 4e-11 and 1e-11 (the jump is 0.035 pN/nm), pressure 3e-11."""
+    from casmem.verify.bvp_vesicle import solve_vesicle
+    from casmem.verify.vesicle_check import bvp_guess
+    sc, _, sol = line
+    dim = sc.dimensionless()
+    r = solve_vesicle(0.85, 0.0, guess=bvp_guess(sol), area_nm2=AREA, k_pN_nm=dim.k_bare, alpha_match=dim.alpha0,
+                      line_tension=dim.line_tension, tol=1e-9, kbt=KBT)
+    assert r.success, r.message
+    rel = lambda a, b: abs(a / b - 1.0)
+    assert rel(sol.tip_curvature / R0, r.H[0]) < 2e-6 and rel(sol.vesicle["tip_curvature_S"] / R0, r.H[-1]) < 2e-6
+    to_kbt = dim.energy_unit_pN_nm / KBT
+    assert rel(sol.energies["helfrich"] * to_kbt, r.energy_kBT) < 1e-9
+    assert rel(sol.energies["line_tension"] * to_kbt, r.line_energy_kBT) < 1e-9
+    field = sol.tension * dim.tension_unit_pN_per_nm
+    assert rel(field[0], r.tension_pN_per_nm) < 1e-8 and rel(field[-1], r.outer_tension_pN_per_nm) < 1e-8
+    assert abs(r.tension_pN_per_nm - r.outer_tension_pN_per_nm) > 0.03
+    assert rel(sol.vesicle["pressure"] * dim.k_bare / R0 ** 3, r.pressure_pN_per_nm2) < 1e-8
+
+
+@pytest.mark.slow
+def test_the_shipped_domain_budding_config_runs_to_the_neck_stop(tmp_path, capsys):
+    """configs/vesicle-domain-budding.yaml end to end (casmem run, ~25 s): every row converged, the
+    neck stop fires (a neck below 2 nm) between 13 and 14.5 pN, the plots are written, and the
+    energy rises with tau by dE/dtau = 2 pi r(a_e) > 0 (its rows: the line energy is tau dE/dtau)."""
+    import csv
+    from pathlib import Path
+    cfg = Path(__file__).resolve().parents[1] / "configs" / "vesicle-domain-budding.yaml"
+    out = tmp_path / "run"
+    from casmem.cli import main
+    assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 0
+    assert "Traceback" not in "".join(capsys.readouterr())
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert all(r["status"] == "ok" for r in rows)
+    assert rows[-1]["flag"] == "stop" and 13.0 < float(rows[-1]["scan_value"]) < 14.5
+    assert float(rows[-1]["neck_radius_nm"]) < 2.0 + 1e-6
+    for name in ("shapes.png", "energies.png", "profiles.png"):
+        assert (out / name).stat().st_size > 0
+    E = [float(r["energy_total_kBT"]) for r in rows]
+    assert all(b > a for a, b in zip(E, E[1:]))

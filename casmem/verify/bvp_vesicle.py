@@ -26,6 +26,15 @@ combination of the L and lam matches, x sin psi (L + L_S) + cos psi (lam - lam_S
 first integral F (zero from each pole) makes the other combination, cos psi (L + L_S)
 - x sin psi (lam - lam_S), vanish by itself, so imposing both would be one condition too many.
 
+Line tension at a domain edge (`line_tension` tau~ = tau R0 / k, at the matching point, which is
+then the domain's edge: segment N the domain, C and k the same on both sides). The jump
+conditions of the patch's smooth-coat edge (casmem.verify.bvp_jump; [f] = outside - inside, in the
+lab frame: L = -L_S, lam = lam_S on segment S): [x] = [psi] = [h] = 0 (the moment continuous),
+[L] = tau~ sin psi, [lam] = tau~ cos psi / x. The first integral F jumps by cos psi [L] - x sin psi
+[lam] = 0, so it stays zero from both poles, and the one matched combination becomes
+x sin psi [L] + cos psi [lam] = tau~ (x sin^2 psi + cos^2 psi / x); the tension is then lam_N in
+the domain and lam_S outside it. The energy adds tau~ x(alpha_m) (2 pi r tau, `line_energy_kBT`).
+
 Bilayer coupling. With the integrated mean curvature prescribed (reduced area difference
 m = int H dA / (4 pi R0), 1 for a sphere), its multiplier Q enters as an effective spontaneous
 curvature, k (H - C)^2 + Q H = k (H - C_eff)^2 + k (C^2 - C_eff^2), C_eff = C - Q / (2 k): the
@@ -123,6 +132,8 @@ class VesicleResult:
     n_nodes: int
     seconds: float
     sol: object = field(default=None, repr=False)
+    line_energy_kBT: float = 0.0            # 2 pi r(alpha_m) tau (module docstring; not in energy_kBT)
+    outer_tension_pN_per_nm: Optional[float] = None   # lam of segment S (the membrane outside a domain)
 
     @property
     def success(self) -> bool:
@@ -277,7 +288,7 @@ def solve_vesicle(reduced_volume: float, c0: float = 0.0, guess=None, area_nm2: 
                   k_pN_nm: float = 2.0 * 20.0 * KBT_PN_NM, reduced_area_difference: Optional[float] = None,
                   branch: str = "prolate", alpha_match: Optional[float] = None, tol: float = 1e-8,
                   max_nodes: int = 100000, s_eps: float = 1e-3, kbt: float = KBT_PN_NM,
-                  verbose: int = 0) -> VesicleResult:
+                  line_tension: float = 0.0, verbose: int = 0) -> VesicleResult:
     """A closed vesicle of area `area_nm2` and reduced volume v with SBL's reduced spontaneous
     curvature c0 = 2 C R0 (casmem's C = c0 / (2 R0)); k = 2 kappa (default kappa = 20 kBT).
 
@@ -285,8 +296,11 @@ def solve_vesicle(reduced_volume: float, c0: float = 0.0, guess=None, area_nm2: 
     (any units: a result's .meridian(), or a pear/stomatocyte drawn by hand), a guess dict over
     alpha (guess_from_meridian), or a VesicleResult. reduced_area_difference: prescribe
     m = int H dA / (4 pi R0) (the bilayer-coupling model; module docstring). alpha_match: the
-    matching point (default: where the guess's r is largest, within 0.15 .. 1.85).
+    matching point (default: where the guess's r is largest, within 0.15 .. 1.85). line_tension:
+    tau R0 / k at the matching point, a domain's edge there (module docstring; needs alpha_match).
     """
+    if line_tension and alpha_match is None:
+        raise ValueError("a line tension acts at the domain edge: give it as alpha_match")
     t_start = time.perf_counter()
     R0 = math.sqrt(area_nm2 / (4.0 * math.pi))
     c = 0.5 * c0
@@ -323,7 +337,8 @@ def solve_vesicle(reduced_volume: float, c0: float = 0.0, guess=None, area_nm2: 
         x, psi = A[0], A[2]
         res = [Ya[:8] - _pole(s_eps, h1, 0.0, lam1, p, ce), Ya[8:] - _pole(s_eps, h2, y2, lam2, p, ce),
                [B[0] - A[0], A[1] + B[1], A[2] + B[2] - math.pi, B[3] - A[3],
-                x * math.sin(psi) * (A[4] + B[4]) + math.cos(psi) * (A[5] - B[5]),
+                x * math.sin(psi) * (A[4] + B[4]) + math.cos(psi) * (A[5] - B[5])
+                + line_tension * (x * math.sin(psi) ** 2 + math.cos(psi) ** 2 / x),
                 A[6] + B[6] - V0]]
         if bc_mode:
             res.append([A[7] + B[7] - M0])
@@ -337,7 +352,7 @@ def solve_vesicle(reduced_volume: float, c0: float = 0.0, guess=None, area_nm2: 
     with np.errstate(all="ignore"):            # a diverging Newton step is reported, not printed
         res = solve_bvp(fun, bc, sigma, np.vstack([Y1, Y2]), p=P0, tol=tol, max_nodes=max_nodes,
                         verbose=verbose, bc_tol=tol)
-        return _result(res, unpack, s_eps, l1, l2, R0, k_pN_nm, c, c0, area_nm2, kbt, t_start)
+        return _result(res, unpack, s_eps, l1, l2, R0, k_pN_nm, c, c0, area_nm2, kbt, t_start, line_tension)
 
 
 def _as_guess(guess, v, branch, c):
@@ -363,7 +378,7 @@ def _guess_from_result(r: VesicleResult) -> dict:
         {"pressure": red["pressure"]}
 
 
-def _result(res, unpack, s_eps, l1, l2, R0, k, c, c0, area, kbt, t_start) -> VesicleResult:
+def _result(res, unpack, s_eps, l1, l2, R0, k, c, c0, area, kbt, t_start, line_tension=0.0) -> VesicleResult:
     h1, lam1, h2, y2, lam2, p, ce = (float(v) for v in unpack(res.p))
     sig = res.x
     # dense evaluation for the meridian and the integrals (Gauss-Legendre per mesh interval)
@@ -422,7 +437,9 @@ def _result(res, unpack, s_eps, l1, l2, R0, k, c, c0, area, kbt, t_start) -> Ves
         reduced=reduced,
         match_mismatch=dict(L=float(A[4] + B[4]), lam=float(A[5] - B[5])),
         first_integral_max=float(np.max(np.abs(F))), n_nodes=int(len(sig)),
-        seconds=time.perf_counter() - t_start, sol=res.sol)
+        seconds=time.perf_counter() - t_start, sol=res.sol,
+        line_energy_kBT=2.0 * math.pi * k * line_tension * float(A[0]) / kbt,
+        outer_tension_pN_per_nm=(lam2 - (c * c - ce * ce)) * k / R0 ** 2)
 
 
 def _arc(sig, s, x, s_eps):

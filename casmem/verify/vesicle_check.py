@@ -5,7 +5,11 @@ The NLP solution (casmem.transcription.vesicle) gives the BVP its guess over the
 (alpha, r, z, psi, H, the tension and the pressure); the BVP is solved at the NLP's own reduced volume and
 spontaneous curvature (and area difference, for the bilayer-coupling model). The row reports the
 differences of the energy, the tension, the pressure, the first pole's curvature, the pole
-distance and the neck, and the NLP's Gauss-Bonnet integral int K dA / 4 pi - 1.
+distance and the neck, and the NLP's Gauss-Bonnet integral int K dA / 4 pi - 1. A coat that
+acts only through the line tension at its edge (a domain: the coat's C, k and kbar the
+membrane's) is checked with the BVP's jump conditions there (bvp_vesicle, line_tension; the
+tensions inside and outside the domain each against the NLP's field at the poles); a coat that
+changes C, k or kbar is not (the BVP's membrane is uniform).
 """
 from __future__ import annotations
 
@@ -32,6 +36,11 @@ def bvp_guess(sol) -> dict:
     return g
 
 
+def edge_only(dim) -> bool:
+    """Does the vesicle's coat act only through its edge (its C, k and kbar the membrane's)?"""
+    return dim.c0 == dim.c_bare and dim.k_ratio == 1.0 and dim.kbar_coat == dim.kbar_bare
+
+
 def vesicle_row(sol, scene, tol: float, max_nodes: int) -> dict:
     """The check's fields for one vesicle solution (keys of casmem.verify.check.RUN_COLUMNS and
     VESICLE_COLUMNS), with verdict and message."""
@@ -40,14 +49,17 @@ def vesicle_row(sol, scene, tol: float, max_nodes: int) -> dict:
     R0, k = dim.R0, scene.k_bare
     ves = sol.vesicle
     row = {"H0_nlp_per_nm": sol.tip_curvature / R0, "gauss_bonnet_minus_1": ves["gauss_bonnet"] - 1.0}
-    if scene.get("coat.area") > 0 or scene.get("load.type") is not None:
+    domain = scene.get("coat.area") > 0
+    if domain and not edge_only(dim) or scene.get("load.type") is not None:
         row.update(verdict="unchecked", bvp_status="unsupported",
-                   message="casmem.verify.bvp_vesicle has a uniform membrane and no load: check the bare vesicle")
+                   message="casmem.verify.bvp_vesicle has a uniform membrane (a domain only through its edge's line "
+                           "tension) and no load: check the bare vesicle")
         return row
     m = scene.get("vesicle.reduced_area_difference")
+    edge = dict(alpha_match=dim.alpha0, line_tension=dim.line_tension) if domain else {}
     r = solve_vesicle(ves["reduced_volume"], 2.0 * dim.c_bare, guess=bvp_guess(sol), area_nm2=scene.get("vesicle.area"),
                       k_pN_nm=k, reduced_area_difference=None if m is None else ves["reduced_area_difference"],
-                      tol=tol, max_nodes=max_nodes, kbt=scene.kbt)
+                      tol=tol, max_nodes=max_nodes, kbt=scene.kbt, **edge)
     row.update(bvp_nodes=r.n_nodes, bvp_seconds=round(r.seconds, 3))
     if not r.success:
         row.update(verdict="unchecked", bvp_status=r.code,
@@ -55,14 +67,21 @@ def vesicle_row(sol, scene, tol: float, max_nodes: int) -> dict:
                            f"is beyond this BVP's reach")
         return row
     lam = ves["tension"] * dim.tension_unit_pN_per_nm
+    dlam = [(lam, r.tension_pN_per_nm)]
+    if domain:         # the tension jumps at the domain edge: each side against the NLP's field at its pole
+        field = sol.tension * dim.tension_unit_pN_per_nm
+        dlam = [(field[0], r.tension_pN_per_nm), (field[-1], r.outer_tension_pN_per_nm)]
+    dlam_pN, dlam_rel = max(((a - b, _rel(a, b)) for a, b in dlam), key=lambda t: abs(t[1]))
     p = ves["pressure"] * k / R0 ** 3
     neck = sol.neck_radius()
     e_nlp = 0.5 * sol.energies["helfrich"]
+    e_total = 0.5 * (sol.energies["helfrich"] + sol.energies["line_tension"])
+    e_bvp_total = r.energy_reduced + r.line_energy_kBT * scene.kbt / (4.0 * math.pi * k)
     row.update(
         bvp_status=r.code, H0_bvp_per_nm=float(r.H[0]), dH0_rel=_rel(sol.tip_curvature / R0, float(r.H[0])),
         dz0_nm=ves["pole_distance"] * R0 - float(r.z[-1] - r.z[0]),
-        dE_helfrich_rel=_rel(e_nlp, r.energy_reduced), dE_total_rel=_rel(e_nlp, r.energy_reduced),
-        dtension_max_pN_per_nm=lam - r.tension_pN_per_nm, dtension_rel=_rel(lam, r.tension_pN_per_nm),
+        dE_helfrich_rel=_rel(e_nlp, r.energy_reduced), dE_total_rel=_rel(e_total, e_bvp_total),
+        dtension_max_pN_per_nm=dlam_pN, dtension_rel=dlam_rel,
         dpressure_rel=_rel(p, r.pressure_pN_per_nm2),
         dneck_nm=(neck * R0 - r.neck_radius_nm) if neck is not None and r.neck_radius_nm is not None else None,
         first_integral_max_rel=r.first_integral_max)
