@@ -1,11 +1,12 @@
 # Domain-induced budding of a closed vesicle (Lipowsky 1992; Julicher & Lipowsky 1993, 1996): a
 # domain of 10 % of the area (the coat, at the first pole, C0 = 0 on both sides: it differs from
 # the rest only by the line tension tau at its edge, the energy 2 pi r(a_e) tau) on a prolate of
-# reduced volume 0.85, tau scanned upward until the neck closes. The domain pinches off smoothly:
-# a neck (an interior minimum of r) from tau ~ 9.9 pN, closing at tau_c ~ 14.2 pN, i.e. at
-# tau_c sqrt(A_domain) / kappa ~ 10 or L / xi ~ 5.6 (xi = kappa / tau, A_domain = pi L^2); the
-# spherical-cap estimate puts the bud below the flat domain at L / xi = 4 and the flat domain's
-# instability at 8 (docs/vesicles.md, "Domain-induced budding").
+# reduced volume 0.85, tau scanned upward until the neck is 2 nm. The domain is pulled in smoothly
+# (no jump, no hysteresis): a neck (an interior minimum of r) forms at tau = 9.37 pN (L / xi = 3.7,
+# xi = kappa / tau, A_domain = pi L^2), 2 nm at 13.61 pN (L / xi = 5.4, tau sqrt(A_domain) / kappa
+# = 9.5), closing near 15.2 pN (extrapolated: L / xi ~ 6.0); the spherical-cap estimate puts the
+# closed bud below the flat domain at L / xi = 4 and the flat domain's instability at 8
+# (docs/vesicles.md, "Domain-induced budding on a vesicle").
 name: vesicle, domain-induced budding by line tension
 geometry: vesicle
 vesicle: {area: 125663.706, reduced_volume: 0.85, start_shape: prolate}   # R0 = 100 nm
