@@ -109,7 +109,7 @@ SCHEMA: dict[str, Key] = {
     "membrane.pressure": Key(float, 0.0, -1.0, 1.0, doc="pressure p (pN/nm^2); p > 0 pushes along +n, into the bud"),
     "membrane.patch_radius": Key(float, 400.0, 1.0, 1e4, doc="flat radius of the patch (nm); alpha_max = R^2 / (2 R0^2)"),
     "membrane.edge_condition": Key(str, "natural", choices=("natural", "paper"), doc="natural: the energy's own, lambda(edge) = lambda0 + k H_edge^2; paper: lambda(edge) = lambda0 (the paper's BVP; a fixed point on the edge work, a few warm re-solves per step)"),
-    "membrane.gaussian_modulus": Key(float, 0.0, -1e5, 1e5, doc="Gaussian modulus kbar of the bare membrane (pN nm; W = k (H - C)^2 + kbar K); a uniform kbar is a boundary term (Gauss-Bonnet: 2 pi kbar (1 - cos psi_edge) = 0 for the flat patch edge) and changes no shape"),
+    "membrane.gaussian_modulus": Key(float, 0.0, -1e5, 1e5, doc="Gaussian modulus kbar of the bare membrane (pN nm; W = k (H - C)^2 + kbar K); a uniform kbar is a boundary term (Gauss-Bonnet: 2 pi kbar (1 - cos psi_edge) = 0 for the flat patch edge, 4 pi kbar on a closed vesicle) and changes no shape"),
     "membrane.spontaneous_curvature": Key(float, 0.0, -0.5, 0.5, doc="C of the membrane outside the coat (1/nm; W = k (H - C)^2, so SBL's reduced c0 = 2 C R0, R0 = sqrt(A / 4 pi)); geometry: vesicle only"),
     "membrane.temperature": Key(float, None, 0.0, 1000.0, open_lo=True, nullable=True, doc="K; null: kBT = 4.114 pN nm"),
     "coat.area": Key(float, 10000.0, 0.0, None, doc="coat area (nm^2 of material area)"),
