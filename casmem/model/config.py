@@ -109,7 +109,7 @@ SCHEMA: dict[str, Key] = {
     "membrane.pressure": Key(float, 0.0, -1.0, 1.0, doc="pressure p (pN/nm^2); p > 0 pushes along +n, into the bud"),
     "membrane.patch_radius": Key(float, 400.0, 1.0, 1e4, doc="flat radius of the patch (nm); alpha_max = R^2 / (2 R0^2)"),
     "membrane.edge_condition": Key(str, "natural", choices=("natural", "paper"), doc="natural: the energy's own, lambda(edge) = lambda0 + k H_edge^2; paper: lambda(edge) = lambda0 (the paper's BVP; a fixed point on the edge work, a few warm re-solves per step)"),
-    "membrane.gaussian_modulus": Key(float, 0.0, -1e5, 1e5, doc="Gaussian modulus kbar of the bare membrane (pN nm; W = k (H - C)^2 + kbar K); a uniform kbar is a boundary term (Gauss-Bonnet: 2 pi kbar (1 - cos psi_edge) = 0 for the flat patch edge) and changes no shape"),
+    "membrane.gaussian_modulus": Key(float, 0.0, -1e5, 1e5, doc="Gaussian modulus kbar of the bare membrane (pN nm; W = k (H - C)^2 + kbar K); a uniform kbar is a boundary term (Gauss-Bonnet: 2 pi kbar (1 - cos psi_edge) = 0 for the flat patch edge, 4 pi kbar on a closed vesicle) and changes no shape"),
     "membrane.spontaneous_curvature": Key(float, 0.0, -0.5, 0.5, doc="C of the membrane outside the coat (1/nm; W = k (H - C)^2, so SBL's reduced c0 = 2 C R0, R0 = sqrt(A / 4 pi)); geometry: vesicle only"),
     "membrane.temperature": Key(float, None, 0.0, 1000.0, open_lo=True, nullable=True, doc="K; null: kBT = 4.114 pN nm"),
     "coat.area": Key(float, 10000.0, 0.0, None, doc="coat area (nm^2 of material area)"),
@@ -186,9 +186,9 @@ VESICLE_ONLY = ("membrane.spontaneous_curvature", "vesicle.area", "vesicle.reduc
 _NUMERIC = tuple(k for k, v in SCHEMA.items()
                  if v.kind is float and not k.startswith(("scan.", "solver.", "mesh.", "sweep.")))
 SCANNABLE = tuple(k for k in _NUMERIC if k not in VESICLE_ONLY)          # a patch's
-# the coat-edge terms of the patch (issue 21's terms) that the vesicle's NLP does not build yet
-NOT_ON_VESICLES = ("coat.line_tension", "coat.gaussian_modulus", "membrane.gaussian_modulus")
-VESICLE_SCANNABLE = tuple(k for k in _NUMERIC if k not in PATCH_ONLY + NOT_ON_VESICLES)    # a vesicle's
+# the coat's keys that act only through its edge or its profile: on a vesicle, only with a coat
+COAT_EDGE_TERMS = ("coat.line_tension", "coat.gaussian_modulus")
+VESICLE_SCANNABLE = tuple(k for k in _NUMERIC if k not in PATCH_ONLY)    # a vesicle's
 
 
 def _is_group(key: str) -> bool:
@@ -368,12 +368,6 @@ def _geometry_check(c: dict, given: set) -> None:
             why = ("a vesicle's tension and pressure are the multipliers of its area and volume (outputs); set "
                    "vesicle.area and vesicle.reduced_volume" if vesicle else "it applies to geometry: vesicle only")
             raise ConfigError(f"{key}: set, but geometry is {c['geometry']}: {why}")
-    if vesicle:
-        for key in NOT_ON_VESICLES:
-            if c[key] != SCHEMA[key].default:
-                raise ConfigError(f"{key}: set, but geometry is vesicle: the coat edge's line tension and a Gaussian "
-                                  "modulus are built for patches only (a uniform kbar on a closed surface adds "
-                                  "the constant 4 pi kbar)")
     if vesicle and "coat.area" not in given:
         c["coat.area"] = 0.0
     par = c["scan.parameter"]
@@ -494,6 +488,11 @@ def _vesicle_cross_check(c: dict) -> None:
     area = min(ends) if par == "vesicle.area" else c["vesicle.area"]
     if coat >= area:
         raise ConfigError(f"coat.area: a {coat:g} nm^2 coat does not fit on the vesicle (vesicle.area {area:g} nm^2)")
+    for key in COAT_EDGE_TERMS:         # (a patch's default coat is there; a vesicle's only if given)
+        if coat <= 0 and (par == key or c[key] != SCHEMA[key].default):
+            raise ConfigError(f"{key}: set, but the vesicle has no coat (coat.area 0), so it would be ignored: "
+                              "give coat.area (the domain whose edge and profile it acts on; membrane."
+                              "gaussian_modulus is the membrane's, 4 pi kbar on a closed surface)")
     methods.validate(c)                 # the rules of the scan method (casmem.model.methods; geometry-aware)
     if par == "vesicle.reduced_area_difference" and c["vesicle.reduced_area_difference"] is None:
         c["vesicle.reduced_area_difference"] = c["scan.start"]      # the bilayer-coupling model, scanned
