@@ -119,11 +119,14 @@ class ErrorControl:
 
     # --- the loop ------------------------------------------------------------------------------
     def improve(self, scene, sol: Solution, est: Estimate, solve_on: Callable, estimate: Callable,
-                coarsen: bool = False) -> Outcome:
+                coarsen: bool = False, scene_of: Optional[Callable] = None) -> Outcome:
         """Re-place the mesh of one step while its estimate is above MARGIN x tolerance (or try
         a coarser one with `coarsen`). scene: the step's scene (any mesh); solve_on(scene, warm,
         nodes) -> Solution and estimate(Solution) -> Estimate. The best solution found is kept
-        (the lowest worst estimate); the control then sits at its mesh."""
+        (the lowest worst estimate); the control then sits at its mesh. scene_of(solution): the
+        scene a re-solved solution belongs to when a re-solve moves the scanned value (a traced
+        point: F = 0 again at its held displacement moves the coat area, and with it the coat
+        edge's node, which the next mesh must keep); default: `scene` for every solution."""
         out = Outcome(sol, est)
         if not self.adaptive or not sol.converged or est.indicator is None and not coarsen:
             out.note = self.why_not(out)
@@ -149,13 +152,14 @@ class ErrorControl:
             if n_new > meshmod.MAX_INTERVALS or (n_new == n and r > 0) or \
                     (n == meshmod.MAX_INTERVALS and n_new >= n and r > 0):
                 break
+            at = scene if scene_of is None else scene_of(best_sol)
             try:
                 if best.indicator is None:
                     raise ValueError("no indicator")
-                nodes = self.nodes(scene, best_sol, best, n_new)
+                nodes = self.nodes(at, best_sol, best, n_new)
             except ValueError:
                 nodes = None                # the arc-length monitor's mesh of that size
-            sc = scene.with_intervals(n_new)
+            sc = at.with_intervals(n_new)
             new = solve_on(sc, best_sol, nodes)
             out.rounds += 1
             if not new.converged:

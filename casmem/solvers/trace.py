@@ -124,15 +124,20 @@ class Tracer(Driver):
         if math.isfinite(est.worst) and est.worst <= MARGIN * ctl.tol:
             self._controlled = (pt.solution, est, "")
             return pt
-        found = {}
+        # the points the re-solves found, by solution: F = 0 again on a new mesh moves the coat
+        # area a little (~1e-8), so a later round re-solves (and places its coat-edge node)
+        # from the point its warm start is, not from pt (a mesh without a node on the coat
+        # edge: the line tension's ValueError, a coat edge off its node without one)
+        found = {id(pt.solution): pt}
 
         def solve_on(sc, warm, nodes):
-            new = self.held_on(sc.get("mesh.intervals")).resolve(pt, warm, nodes)
+            new = self.held_on(sc.get("mesh.intervals")).resolve(found[id(warm)], warm, nodes)
             if new is None:
                 return replace(warm, status="failed", message="the traced point did not re-solve on the finer mesh")
             found[id(new.solution)] = new
             return new.solution
-        out = ctl.improve(self.scene.with_value(self.par, pt.value), pt.solution, est, solve_on, self.estimate_of)
+        out = ctl.improve(self.scene.with_value(self.par, pt.value), pt.solution, est, solve_on, self.estimate_of,
+                          scene_of=lambda s: self.scene.with_value(self.par, found[id(s)].value))
         if out.changed:
             pt = found[id(out.solution)]
             self.on_mesh(out.solution.structure.intervals)
