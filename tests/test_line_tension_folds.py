@@ -189,3 +189,52 @@ def test_the_cusp_in_tau_is_the_tension_cusp_at_that_tau():
     assert t.cusp is not None, t.message
     assert abs(t.cusp.tension_pN_per_nm / 0.012 - 1) < 1e-8
     assert abs(t.cusp.coat_area_nm2 / c.cusp.coat_area_nm2 - 1) < 1e-7
+
+
+def _held_fold_on_fixed_mesh(tau: float, point, z_fold: float, intervals: int, degree: int,
+                             control: str = "collar_pinch", half_width: float = 3e-4) -> float:
+    """The closed fold (a minimum of the coat area) as the minimum of v(Z) along the held
+    curve on a fixed mesh (solver.accuracy null): bounded Brent in the held displacement Z
+    (R0 units) over z_fold +- half_width, each v an F = 0 solve to round-off. No stiffness is
+    used. (The collar-held curve is sharp there: v rises by ~0.1 nm^2 within 3e-4 R0.)"""
+    from scipy.optimize import minimize_scalar
+    from casmem.solvers.core.held import HeldSolver
+    sc = casmem.scene(CONFIG, {"coat.line_tension": tau, "scan.start": 8000.0, "scan.steps": 140,
+                               "mesh.intervals": intervals, "mesh.degree": degree, "solver.accuracy": None})
+    held = HeldSolver(sc)
+    pt = held.resolve(point, point.solution, None)
+    assert pt is not None
+    bank = {pt.zc: (pt.value, pt.solution, pt.dF_dv)}
+
+    def v_at(z):
+        v, s, slope = bank[min(bank, key=lambda q: abs(q - z))]
+        eq = held.equilibrium(z, v, s, slope, control, ftol=0.0, rtol=1e-13)
+        assert eq is not None, f"no held equilibrium at Z = {z}"
+        bank[z] = (eq.value, eq.solution, eq.dF_dv)
+        return eq.value
+    opt = minimize_scalar(v_at, bounds=(z_fold - half_width, z_fold + half_width), method="bounded",
+                          options={"xatol": 1e-9})
+    return v_at(opt.x)
+
+
+@pytest.mark.slow      # (~25 s: one traced S-curve under the error control)
+def test_the_traced_closed_fold_at_1_5_pN_against_a_fixed_fine_mesh():
+    """tau = 1.5 pN: the trace under the error control (a traced point near the open fold takes
+    two refinement rounds; the second re-solve moved the coat area and lost the coat edge's mesh
+    node: ValueError before the fix) finds the closed fold that the held problem's minimum of v(Z)
+    on a fixed 320 x 6 mesh has (measured: 10,547.57372 nm^2 both, 4e-11 apart; the traces of
+    issue21-tau put it at 10,548.4-10,548.5, 8.8e-5 off, moved there by the old fold estimate's
+    held re-solve at the coarse fold's Z), within its own error estimate."""
+    tau = 1.5
+    sc = casmem.scene(CONFIG, {"coat.line_tension": tau, "scan.start": 8000.0, "scan.steps": 140})
+    tr = Tracer(sc, progress=False)
+    tr.run()
+    fold = next(f for f in tr.folds if f.kind == "traced" and f.turn == "minimum")
+    R0 = sc.dimensionless().R0
+    point = fcmod.nearest_traced(tr.points, fold, R0)
+    assert fold.held == "collar mean radius" and point.control == "collar_pinch"
+    truth = _held_fold_on_fixed_mesh(tau, point, fold.held_displacement_nm / R0, 320, 6)
+    rel = fold.value / truth - 1
+    assert abs(rel) < 1e-8, (fold.value, truth)
+    assert fold.value_error_estimate is not None and fold.value_error_estimate <= 1e-8
+    assert abs(rel) <= 10 * fold.value_error_estimate + 1e-9, (rel, fold.value_error_estimate)
