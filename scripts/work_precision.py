@@ -553,7 +553,7 @@ def breakdown_child(cfg_path: str, out: str, plots: bool) -> int:
     timed("casmem.io.rundir", "RunWriter", "add", "writer (per step)")
     timed("casmem.io.rundir", "RunWriter", "__init__", "writer set-up")
     timed("casmem.solvers.accuracy", None, "fit_mesh", "solver.accuracy mesh fit")
-    timed("casmem.api", None, "_finish_writing", "final flush + plots")
+    timed("casmem.pipeline.scene", None, "_finish_writing", "final flush + plots")
     t_imp = time.perf_counter() - t0
     t = time.perf_counter()
     args = ["run", cfg_path, "--out", out, "--quiet"] + ([] if plots else ["--no-plots"])
@@ -824,6 +824,7 @@ def plot(res: dict, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
     names = list(res["scenes"])
     fig, axes = plt.subplots(2, len(names), figsize=(4.6 * len(names), 7.6), squeeze=False)
     for j, name in enumerate(names):
@@ -848,8 +849,9 @@ def plot(res: dict, path: Path) -> None:
                 ax.annotate(f"{m['tol']:.0e}", (m[key], m["errors"]["worst"]), fontsize=6,
                             textcoords="offset points", xytext=(3, -7))
             ax.set_xlabel(xlabel, fontsize=8)
-            ax.set_ylabel("worst relative error (rows, folds)", fontsize=8)
+            ax.set_ylabel("worst error (rows, folds; solver.accuracy's measure)", fontsize=8)
             ax.grid(True, which="both", alpha=0.3)
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())   # (labelled minors overlap)
             ax.tick_params(labelsize=7)
             if i == 0:
                 ax.set_title(sc["label"], fontsize=8)

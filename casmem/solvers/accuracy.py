@@ -386,18 +386,17 @@ def estimate(sol: Solution, scene, ipopt_options: Optional[dict] = None) -> Esti
     return Estimate(errors, fine, ref.indicator(z, z0), time.perf_counter() - t0, path)
 
 
-def fold_refined(scene, sol: Solution, v: float, z: float, control: str, dF_dv: float):
+def fold_refined(scene, sol: Solution, v: float, z: float, control: str, dF_dv: float, tol=None):
     """(v, solution, z) of a fold on the estimate's refined discretization (refinement_for:
     degree d + 2 on the same intervals, every interval halved at degree 9), or (None, None,
     None): the held problem (`control`, R0 units) solved for F(v; z) = 0 from the exact
     refinement of the fold's solution sol at its displacement z, then the refined fold located
     at the root of the refined stiffness by a secant in z (FOLD_ZTOL). |v - v_2| / v estimates
-    the error of the fold's value.
+    the error of the fold's value (`fold_located` on the refined discretization).
 
     The root moves with the discretization: v is stationary there, but near the cusp the curve
     turns sharply enough that v_2 at the coarse fold's z differed from the refined fold by as
     much as the coarse error itself (an estimate 3x below the error at 48 x 6)."""
-    from .core.held import HeldSolver
     ref = refinement_for(sol.structure)
     zf, lamf, p2, path, _ = ref.solve(sol)
     if not path:
@@ -406,19 +405,31 @@ def fold_refined(scene, sol: Solution, v: float, z: float, control: str, dF_dv: 
     sol2 = ref.prob2.read(w, lg, lx, p2, "ok", "the refined fold", "newton", 0, 0.0, 0.0)
     # the held problem on the refined discretization itself (its intervals and its degree: a
     # held solve at the fold's own degree re-found the fold, an estimate 600x below its error)
-    held = HeldSolver(scene.with_mesh(ref.fine.intervals, ref.fine.degree), keep_nodes=True)
+    return fold_located(scene.with_mesh(ref.fine.intervals, ref.fine.degree), sol2, v, z, control, dF_dv, tol)
+
+
+def fold_located(scene, warm: Solution, v: float, z: float, control: str, dF_dv: float, tol=None):
+    """(v, solution, z) of the fold next to (v, z) on `scene`'s mesh (intervals and degree), or
+    (None, None, None): the held problem solved for F(v; z) = 0 from `warm` (a solution of any
+    mesh near the fold), then the fold located at the root of the stiffness by a secant in z
+    (FOLD_DZ, FOLD_ZTOL), each point iterated on v to round-off, or with a tolerance `tol` (the
+    fold's solver.accuracy) to FOLD_VTOL x tol (fewer held solves; still far below any error
+    the estimate compares)."""
+    vtol = 1e-13 if tol is None else max(1e-13, FOLD_VTOL * tol)
+    from .core.held import HeldSolver
+    held = HeldSolver(scene, keep_nodes=True)
     slope = dF_dv if math.isfinite(dF_dv) and dF_dv != 0 else 1.0
 
     def at(zz, warm, v_guess):
         # F is ~0 on both meshes: iterate on v itself (the secant's F tolerance pins v only to
         # FTOL / |dF/dv|, ~1e-9 of a coat area)
-        eq = held.equilibrium(zz, v_guess, warm, slope, control, ftol=0.0, rtol=1e-13)
+        eq = held.equilibrium(zz, v_guess, warm, slope, control, ftol=0.0, rtol=vtol)
         if eq is None:
             return None, math.nan
         k, _ = held.stiffness(eq.value, zz, eq.solution, control)
         return eq, k
 
-    ea, ka = at(z, sol2, v)
+    ea, ka = at(z, warm, v)
     if ea is None:
         return None, None, None
     best = (abs(ka), z, ea)
@@ -432,7 +443,7 @@ def fold_refined(scene, sol: Solution, v: float, z: float, control: str, dF_dv: 
         if abs(kb) < best[0]:
             best = (abs(kb), zb, eb)
         zc = zb - kb * (zb - za) / (kb - ka)
-        if abs(zc - z) > 100 * FOLD_DZ:        # not the root next to the coarse fold's
+        if abs(zc - z) > 100 * FOLD_DZ:        # not the root next to the given fold's
             break
         if abs(zc - zb) <= FOLD_ZTOL:
             ec, kc = at(zc, eb.solution, eb.value)
@@ -446,6 +457,7 @@ def fold_refined(scene, sol: Solution, v: float, z: float, control: str, dF_dv: 
 
 FOLD_DZ = 1e-4      # the refined fold's secant: its first step in z (R0 units, 2e-3 nm at R0 = 20 nm)
 FOLD_ZTOL = 1e-9    # ... and its tolerance (v is flat at the root: its error ~ v'' ztol^2, negligible)
+FOLD_VTOL = 1e-6    # with a tolerance: v pinned to this fraction of it
 
 
 def fold_estimate(scene, sol: Solution, v: float, z: float, control: str, dF_dv: float, tol=None,
@@ -463,7 +475,7 @@ def fold_estimate(scene, sol: Solution, v: float, z: float, control: str, dF_dv:
     floor = FOLD_FLOOR_NM2 if scene.get("scan.parameter") == "coat.area" else 0.0
     best = None
     for _ in range(4):
-        v2, s2, z2 = fold_refined(scene, sol, v, z, control, dF_dv)
+        v2, s2, z2 = fold_refined(scene, sol, v, z, control, dF_dv, tol)
         if v2 is None:
             break
         est = abs(v - v2) / max(abs(v2), floor, 1e-300)

@@ -261,16 +261,14 @@ class Continuation(Driver):
             self.trace_notes.append(f"not traced from {self.par} = {v0:.8g}: the neck ({neck0 * self.R0:.3g} nm) is "
                                     f"pinching off")
             return None
-        from .trace import local_trace
         hist = []
         for s_ in self.steps:            # the current branch's earlier solutions (barriers)
             if StepFlag.JUMP in s_.flags:
                 hist = []
             if s_.solution.converged and s_.value is not None:
                 hist.append((s_.value, s_.solution))
-        try:
-            tr = local_trace(self.scene, (v0, sol0), v1, hist, self.interrupts, self.error_control)
-        except ValueError:
+        tr = self.local_trace(v0, sol0, v1, hist)
+        if tr is None:
             return None
         if not tr.points or tr.stop is None or tr.stop.reason not in (StopReason.REACHED, StopReason.NECK):
             self.trace_notes.append(f"trace from {self.par} = {v0:.8g} toward {v1:.8g} did not get there "
@@ -297,6 +295,31 @@ class Continuation(Driver):
                                 f"{tr.solves} solves, {len(tr.folds)} fold(s); {tr.stopped_by}")
         return Step(land_v, self.scene_at(land_v), replace(land, seconds=secs), step.substeps + tr.solves,
                     step.halvings, flags=flags)
+
+    def local_trace(self, v0, sol0: Solution, v1, hist: list):
+        """The traced step's trace (casmem.solvers.trace.local_trace), or None if the scene cannot
+        be traced. Under the error control it walks on the control's starting mesh when the walk
+        has refined past it: its points are not rows, its folds are located again on the walk's
+        mesh and estimated there, and the landing is re-solved on the walk's mesh (measured on the
+        intermediate scene at 1e-9: the trace on 384-640 intervals was 7.6 s of a 13 s run). A
+        trace that lands on the neck stop is walked again on the walk's mesh (the stop is landed on
+        the mesh of the row)."""
+        from .trace import local_trace
+        ctl, n = self.error_control, self.scene.get("mesh.intervals")
+        if ctl.adaptive and ctl.start_intervals < n:
+            coarse = self.scene.with_intervals(ctl.start_intervals)
+            start = self.solve_on(coarse.with_value(self.par, v0), sol0, None)
+            if start.converged:
+                try:
+                    tr = local_trace(coarse, (v0, start), v1, hist, self.interrupts, ctl, fold_intervals=n)
+                except ValueError:
+                    tr = None
+                if tr is not None and tr.stop is not None and tr.stop.reason is StopReason.REACHED:
+                    return tr
+        try:
+            return local_trace(self.scene, (v0, sol0), v1, hist, self.interrupts, ctl)
+        except ValueError:
+            return None
 
     def persists(self, lo, sol_lo: Solution, hi, sol_hi: Solution, max_bisect: int = 8) -> bool:
         """Does the change from sol_lo to sol_hi persist under bisection (the solver landed on

@@ -74,6 +74,7 @@ class ErrorControl:
         self.every = scene.get("solver.error_every")
         self.adaptive = self.tol is not None and scene.get("mesh.intervals") is None and self.every > 0
         self.intervals, self.degree = meshmod.mesh_of(scene)
+        self.start_intervals = self.intervals      # the starting mesh (a continuation traces its jumps on it)
 
     @property
     def estimating(self) -> bool:

@@ -430,14 +430,15 @@ class Tracer(Driver):
 
 
 def local_trace(scene: Scene, start: tuple, until: float, history: list, interrupts: Interrupts,
-                control=None) -> Tracer:
+                control=None, fold_intervals: Optional[int] = None) -> Tracer:
     """The trace a continuation step takes across a fold (Continuation.traced_step): from the
     free solution `start` = (value, Solution) toward `until`, sharing the caller's interrupts;
     nothing is recorded. Its points, folds, stop, barriers and solves are the result; its folds
-    are estimated under `control` (the caller's error control). Raises ValueError when the scene
-    cannot be traced."""
+    are estimated under `control` (the caller's error control), on `fold_intervals` when the
+    trace runs on fewer. Raises ValueError when the scene cannot be traced."""
     tr = Tracer(scene, progress=False, start=start, until=until, history=history, interrupts=interrupts)
     tr.record_estimates = False          # its points are not rows
     tr.records.control = control         # its folds are the caller's (estimated under its control)
+    tr.records.fold_intervals = fold_intervals     # ... located on the caller's mesh (a coarser trace)
     tr.walk(None)
     return tr

@@ -48,6 +48,9 @@ class FoldRecords:
         estimate is above solver.accuracy)."""
         self.scene = scene
         self.control = control
+        # a trace on a coarser mesh than the walk's (a continuation's traced jump): its folds are
+        # located again on the walk's intervals before they are estimated (None: where traced)
+        self.fold_intervals: Optional[int] = None
         self.par = scene.get("scan.parameter")
         self.dim = scene.dimensionless()
         self.R0 = self.dim.R0
@@ -62,7 +65,12 @@ class FoldRecords:
         est, stalled = None, False
         ctl = self.control
         if ctl is not None and ctl.estimating and not self.scene.vesicle:    # the estimate is the patch's
-            from ..accuracy import fold_estimate
+            from ..accuracy import fold_estimate, fold_located
+            if self.fold_intervals is not None and sol.structure.intervals < self.fold_intervals:
+                on = fold_located(self.scene.with_mesh(self.fold_intervals, sol.structure.degree), sol, v, z,
+                                  control, dF_dv, ctl.tol)
+                if on[0] is not None:
+                    v, sol, z = on
             from ...transcription.mesh import MAX_INTERVALS
             v, sol, est, z, stalled = fold_estimate(self.scene, sol, v, z, control, dF_dv, ctl.tol, ctl.adaptive, MAX_INTERVALS)
         neck = sol.neck_radius()
