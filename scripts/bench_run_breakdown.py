@@ -21,6 +21,8 @@ thread:
 - imports: every module import, wherever it happens (also the lazy ones inside a phase);
 - first solve: the first SceneSolver.solve of the run (the mesh fit's cold IPOPT solve);
 - steps' solves: every later SceneSolver.solve (the warm Newton steps, a fallback's IPOPT);
+- refinement: the error control's re-solves of a step on re-placed meshes (ErrorControl.improve,
+  its estimates apart);
 - error estimates: Driver.estimate_error (and a refinement, when the tree has one);
 - writer: RunWriter (set-up, add_step, amend_step, flush, the plots' manifest entries);
 - plots: what the main process spends on the figures (starting the plot worker, waiting for
@@ -57,7 +59,10 @@ MARK = "BREAKDOWN "
 PHASES = [
     ("casmem.solvers.scene_solver", "SceneSolver.solve", "solves"),     # first solve / steps' solves
     ("casmem.solvers.driver", "Driver.estimate_error", "error estimates"),
+    ("casmem.solvers.driver", "Driver.estimate_of", "error estimates"),        # (the error control's)
     ("casmem.solvers.driver", "Driver.refine", "error estimates"),
+    # the error control's re-solves on re-placed meshes (its estimates counted apart, above)
+    ("casmem.solvers.control", "ErrorControl.improve", "refinement"),
     ("casmem.io.rundir", "RunWriter.__init__", "writer"),
     ("casmem.io.rundir", "RunWriter.add_step", "writer"),
     ("casmem.io.rundir", "RunWriter.amend_step", "writer"),
@@ -71,10 +76,10 @@ PHASES = [
     ("casmem.io.plotpool", "PlotPool.close", "plots"),
     ("casmem.pipeline.scene", "InProcessPlots.plot", "plots"),
 ]
-ORDER = ["start-up and exit", "imports", "first solve", "steps' solves", "error estimates", "writer", "plots",
-         "rest"]
+ORDER = ["start-up and exit", "imports", "first solve", "steps' solves", "error estimates", "refinement", "writer",
+         "plots", "rest"]
 STEPS = "steps' solves"
-PER_STEP = [STEPS, "error estimates", "writer"]
+PER_STEP = [STEPS, "error estimates", "refinement", "writer"]
 
 CHILD = r'''
 import time

@@ -549,7 +549,7 @@ def breakdown_child(cfg_path: str, out: str, plots: bool) -> int:
                 depth["n"] -= top_only
         setattr(owner, attr, wrapper)
     timed("casmem.solvers.scene_solver", "SceneSolver", "solve", "solve", top_only=True)
-    timed("casmem.solvers.driver", "Driver", "estimate_error", "error estimate")
+    timed("casmem.solvers.driver", "Driver", "estimate_of", "error estimate")
     timed("casmem.io.rundir", "RunWriter", "add", "writer (per step)")
     timed("casmem.io.rundir", "RunWriter", "__init__", "writer set-up")
     timed("casmem.solvers.accuracy", None, "fit_mesh", "solver.accuracy mesh fit")
@@ -911,7 +911,8 @@ def main(argv=None):
     res = measure(names, args, cache, log)
     res["conditions"] = conditions(load0)
     res["conditions"]["load_after"] = os.getloadavg()[0]
-    res["conditions"]["noisy"] = max(load0, res["conditions"]["load_after"]) > 0.5
+    # (the load after includes this script's own last children: ~1 on an otherwise idle machine)
+    res["conditions"]["noisy"] = load0 > 1.0 or res["conditions"]["load_after"] > 2.5
     res["conditions"]["seconds"] = time.perf_counter() - t0
     res["conditions"]["args"] = vars(args)
     md = report(res, args)
