@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -189,3 +190,35 @@ def test_an_external_check_at_a_value_of_a_traced_config_is_refused(tmp_path, ca
     assert main(["check", str(cfg), "--external", str(ext), "--at", "18000"]) == 2
     err = capsys.readouterr().err
     assert "scan.method" in err and "--steps" in err and "Traceback" not in err
+
+
+def slow_job(args):
+    """kind "die_late": kills its worker after 1 s (every attempt); "once": on the first attempt
+    at once, then returns."""
+    kind, d = args
+    n = len(list(Path(d).glob(f"{kind}.*")))
+    Path(d, f"{kind}.{n}").write_text(str(os.getpid()))
+    if kind == "die_late":
+        time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGKILL)
+    if n == 0:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return kind
+
+
+def test_a_retried_job_goes_to_an_idle_worker(tmp_path):
+    """The retry of a job whose worker died while another worker sits idle (its own retry done):
+    the idle worker takes it (the pool used to wait for a message the idle worker never sends,
+    a hang seen in CI)."""
+    import threading
+    got, lines = [], []
+
+    def run():
+        with WorkerPool(2, lines.append) as pool:
+            got.extend(pool.imap_unordered(slow_job, [("die_late", str(tmp_path)), ("once", str(tmp_path))],
+                                           lost=lambda j, why: ("lost", j[0])))
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(60.0)
+    assert not t.is_alive(), "the pool hung with a retried job pending and an idle worker"
+    assert sorted(map(str, got)) == sorted(map(str, ["once", ("lost", "die_late")]))

@@ -247,6 +247,12 @@ class WorkerPool:
                 idle += 1
             if not self.live:
                 raise WorkersUnavailable(f"no worker process could be started ({self.last_start_error})")
+            # an idle ready worker takes a pending job now: a job put back by a dead worker's retry
+            # would otherwise wait for a message from a worker that has none to send (a hang,
+            # seen once in CI: the retried job pending, the other worker idle in recv)
+            for w in self.live:
+                if w.ready and w.task is None and pending:
+                    self._give(w, fn, pending)
             by_conn = {w.conn: w for w in self.live}
             for w in [by_conn[c] for c in wait(list(by_conn))]:
                 try:
@@ -270,11 +276,16 @@ class WorkerPool:
                     w.task = None
                     raise value
                 if w.task is None and pending:
-                    w.task = pending.popleft()
-                    try:
-                        w.conn.send((fn, w.task[0]))
-                    except OSError:      # it died just now: its socket says so next
-                        pass
+                    self._give(w, fn, pending)
+
+    @staticmethod
+    def _give(w: _Worker, fn: Callable, pending: deque) -> None:
+        """The next pending job to worker w."""
+        w.task = pending.popleft()
+        try:
+            w.conn.send((fn, w.task[0]))
+        except OSError:      # it died just now: its socket says so next
+            pass
 
     def _died(self, w: _Worker, pending: deque, lost, retried, reason=None):
         import subprocess
