@@ -66,6 +66,9 @@ class LoopState:
     equal_energy: Optional[float] = None   # where its open and closed branches have equal energy
 
 
+COARSE_TRACE = 4     # a traced jump walks on the starting mesh once the walk has this many times its intervals
+
+
 class Landing(NamedTuple):
     """A candidate minimum of a landing step, re-solved on twice the intervals."""
     unresolved: bool          # the refined model has no minimum like it (not mesh converged)
@@ -306,7 +309,10 @@ class Continuation(Driver):
         the mesh of the row)."""
         from .trace import local_trace
         ctl, n = self.error_control, self.scene.get("mesh.intervals")
-        if ctl.adaptive and ctl.start_intervals < n:
+        # (only where the walk's mesh is much finer: moving the folds onto it costs ~0.3 s each,
+        # and a coarse trace takes more points: intermediate scene at 1e-4, 94 points and 639
+        # solves on the starting 20 x 4 against a walk on 40 x 4)
+        if ctl.adaptive and COARSE_TRACE * ctl.start_intervals <= n:
             coarse = self.scene.with_intervals(ctl.start_intervals)
             start = self.solve_on(coarse.with_value(self.par, v0), sol0, None)
             if start.converged:
