@@ -68,7 +68,8 @@ class Tracer(Driver):
         self._keep = self.error_control.adaptive
         self._held = {sc.get("mesh.intervals"): HeldSolver(sc, check=self.check_interrupt, keep_nodes=self._keep)}
         self._n = sc.get("mesh.intervals")
-        self._controlled: Optional[tuple] = None     # (solution, Outcome) of the last controlled point
+        # (solution, Estimate, note) of the last point the error control estimated: its record's
+        self._controlled: Optional[tuple] = None
         self.records = FoldRecords(sc, self.error_control)
         self.points: list = []
         self.barriers: list = []

@@ -216,13 +216,11 @@ class HeldSolver:
         """The free equilibrium of pt (same control and held displacement) on this solver's
         mesh, on `nodes`, from `warm` (any mesh): the error control's re-solve of a traced point.
         None if it does not solve."""
-        if pt.control == FREE:
-            self.check()
-            self.solves += 1
-            sol = self.free_solver.solve_on(self.scene.with_value(self.par, pt.value), warm, nodes)
-            return free_point(pt.value, sol) if sol.converged else None
         self.check()
         self.solves += 1
+        if pt.control == FREE:
+            sol = self.free_solver.solve_on(self.scene.with_value(self.par, pt.value), warm, nodes)
+            return free_point(pt.value, sol) if sol.converged else None
         c = self.controls[pt.control]
         start = c.solver.solve_on(self.at(pt.value, pt.control), warm, nodes, load_target=pt.zc)
         if not start.converged:
