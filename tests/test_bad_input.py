@@ -89,7 +89,7 @@ def test_full_disk_mid_run_keeps_the_records_and_resume_finishes(tmp_path, capsy
         disk_fills_after(m, 3)            # the fresh start (summary.csv, run.json), then one step record
         code, out, err = call(capsys, "run", cfg, "--out", tmp_path / "full", "--quiet", "--no-plots")
     assert code == 4 and "the disk is full" in err and "--resume" in err
-    assert "write failed after" in out and "solutions converged" not in out     # no all-is-well line
+    assert "write failed after" in out and "solutions converged" not in out + err   # no all-is-well line
     assert len(list((tmp_path / "full" / "checkpoints").glob("step_*.npz"))) >= 1
     json.loads((tmp_path / "full" / "run.json").read_text())      # a whole file, not half of one
     code, _, _ = call(capsys, "run", cfg, "--out", tmp_path / "full", "--quiet", "--no-plots", "--resume")

@@ -198,6 +198,8 @@ def _run(sc, drv, rows, writer, out, status, wall, plots, failure="", missed=Non
         done = (f"interrupted after {len(eqs)} of {planned} steps" if planned is not None
                 else f"interrupted after {len(eqs)} traced points")
         message = f"{done}: {n_ok} converged"
+    elif status == "write failed":      # solved, but not every step is on disk: no all-is-well head
+        message = f"write failed after {len(eqs)} steps ({n_ok} converged; what was written is kept)"
     else:
         message = f"{n_ok}/{len(eqs)} solutions converged"
     if reloaded:
