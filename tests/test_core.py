@@ -212,6 +212,24 @@ def test_step_controller_rejection_budget_and_sign():
     assert q.h == 0.25
 
 
+def test_step_controller_recall_caps_growth_below_a_refused_step():
+    c = StepController(1.0, grow=1.5, recall=0.9, recall_growth=1.1)
+    c.reject()                                   # refused at 1.0: later steps capped at 0.9
+    assert c.h == 0.5
+    c.accept()
+    assert c.h == 0.75
+    c.accept()
+    assert abs(c.h - 0.9 * 1.1) < 1e-15          # the cap, risen once per step taken
+    c.accept()
+    assert abs(c.h - 0.9 * 1.1 ** 2) < 1e-15
+    d = StepController(-1.0, grow=1.5, recall=0.9)
+    d.reject(), d.accept(), d.accept()
+    assert d.h < 0 and abs(d.h + 0.9 * 1.1) < 1e-15     # the sign kept
+    e = StepController(1.0, grow=1.5)            # recall off: unchanged behaviour
+    e.reject(), e.accept(), e.accept()
+    assert e.h == 1.125
+
+
 def test_a_registered_event_is_located_by_the_generic_rule(monkeypatch):
     """Adding an event is one class and one registration: a toy event (the tip curvature rises
     through a value) on a plain coat-growth scan, located between two steps by the bracketing

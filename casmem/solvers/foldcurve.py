@@ -273,7 +273,7 @@ class FoldContinuation:
         max_points, at a step below h_min, or when stop(point) is true."""
         par = self.par
         pts = [p0, p1]
-        step = StepController(h0, h_min=h_min, h_max=h_max, grow=1.5)
+        step = StepController(h0, h_min=h_min, h_max=h_max, grow=1.5, recall=0.9)
         while len(pts) < max_points:
             h = step.h
             a, b = pts[-2], pts[-1]
