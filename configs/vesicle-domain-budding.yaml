@@ -13,4 +13,8 @@ vesicle: {area: 125663.706, reduced_volume: 0.85, start_shape: prolate}   # R0 =
 membrane: {bending_rigidity: 320.0}                                   # k = 2 kappa, kappa = 160 pN nm
 coat: {area: 12566.3706, spontaneous_curvature: 0.0}                  # the domain: 10 % of A, L = 63.2 nm
 mesh: {intervals: 240}                                               # the closing neck takes many nodes
+# a fixed mesh (for speed, 11 s) promises what it meets: error estimates 5e-8 (median) .. 7e-5 (the
+# closing neck); without mesh.intervals the control refines (at 1e-8: 640-1536 intervals, 12x the
+# time, down to its round-off floor of 5e-7 at the 2 nm neck)
+solver: {accuracy: 1.0e-4}
 scan: {parameter: coat.line_tension, start: 0.0, stop: 20.0, steps: 41, stop_when: {neck_radius_below: 2.0}}

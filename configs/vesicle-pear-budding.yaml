@@ -7,5 +7,8 @@ name: vesicle, c0 = 3, pear budding
 geometry: vesicle
 vesicle: {area: 125663.706, reduced_volume: 0.86, start_shape: pear}
 membrane: {spontaneous_curvature: 0.015}                              # c0 = 2 C R0 = 3
-mesh: {intervals: 240}
+# the error control at 1e-6 (320-1536 intervals): a fixed mesh lands on spurious minima of the
+# discrete model near the closing neck (240 intervals: a 2.7 nm 'neck' at v = 0.8025 between
+# 1.56 and 1.39 nm; 384: a jump off the branch at 0.7925, the stop missed)
+solver: {accuracy: 1.0e-6}
 scan: {parameter: vesicle.reduced_volume, start: 0.86, stop: 0.78, steps: 33, stop_when: {neck_radius_below: 1.2}}

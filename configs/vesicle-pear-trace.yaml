@@ -8,4 +8,7 @@ geometry: vesicle
 vesicle: {area: 125663.706, reduced_volume: 0.75, start_shape: pear}
 membrane: {spontaneous_curvature: 0.012}                              # c0 = 2 C R0 = 2.4
 mesh: {intervals: 160}
+# a fixed mesh (for speed) promises what it meets: the traced rows' error estimates are 5e-9..3e-7
+# (a trace's vesicle points are estimated, not refined)
+solver: {accuracy: 1.0e-6}
 scan: {parameter: vesicle.reduced_volume, start: 0.75, stop: 0.85, steps: 21, method: trace}

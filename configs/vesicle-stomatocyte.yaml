@@ -7,4 +7,6 @@ name: vesicle, c0 = 0, stomatocytes
 geometry: vesicle
 vesicle: {area: 125663.706, reduced_volume: 0.5, start_shape: stomatocyte}
 mesh: {intervals: 160}
+# a fixed mesh (for speed) promises what it meets: its rows' error estimates are 2e-8..5e-7
+solver: {accuracy: 1.0e-6}
 scan: {parameter: vesicle.reduced_volume, start: 0.5, stop: 0.7, steps: 41}

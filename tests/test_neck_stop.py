@@ -79,3 +79,29 @@ def test_coarse_step_onto_a_nearly_closed_neck_is_flagged_unresolved():
     assert last["status"] == "ok" and "unresolved" in last["flag"].split()
     assert "on 240 intervals" in last["message"]
     assert float(last["neck_radius_nm"]) < 2.0
+
+
+def test_the_landing_check_refines_twice_the_steps_own_mesh(monkeypatch):
+    """The landing check re-solves a narrow-necked step on twice *its* intervals: under the error
+    control the step can sit on a larger mesh than mesh.intervals' start (twice that was coarser
+    than the step: a 1,536-interval pear's 1.2 nm neck stop was re-solved on 240 and flagged
+    'unresolved'); at the largest mesh it is not re-solved."""
+    from types import SimpleNamespace
+    from casmem.solvers import continuation as cm
+    seen = []
+
+    class Refined:                                 # the re-solve: its mesh recorded, same neck
+        def __init__(self, sc):
+            seen.append(sc.get("mesh.intervals"))
+
+        def solve(self, sc, c):
+            return c
+    sol = casmem.solve(CONFIG, set=dict(FIXED, **{"coat.area": 20000.0, "mesh.intervals": 160})).solution
+    monkeypatch.setattr(cm, "SceneSolver", Refined)
+    stub = SimpleNamespace(scene_at=lambda v: casmem.scene(CONFIG, set={"mesh.intervals": 40}),
+                           check_interrupt=lambda: None, R0=20.0)
+    rows, n2, _ = cm.Continuation._refined_landings(stub, 20000.0, [("this step", sol)], lambda s: 0.0, 0.0)
+    assert seen == [320] and n2 == 320 and not rows[0].unresolved
+    big = SimpleNamespace(structure=SimpleNamespace(intervals=cm.MAX_INTERVALS), neck_radius=sol.neck_radius)
+    rows, _, _ = cm.Continuation._refined_landings(stub, 20000.0, [("this step", big)], lambda s: 0.0, 0.0)
+    assert seen == [320] and not rows[0].unresolved and "not re-solved" in rows[0].refined

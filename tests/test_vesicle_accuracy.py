@@ -49,3 +49,25 @@ def test_a_fixed_vesicle_mesh_that_misses_the_tolerance_says_so():
         assert err > 1e-8 and row["error_estimate"] > 1e-8
         assert "inaccurate" in row["flag"]
         assert err / 3 <= row["tip_curvature_error_estimate"] <= 3 * err
+
+
+def test_a_vesicle_refinement_starts_from_the_halved_mesh_solve():
+    """The estimate keeps the solve on every interval halved, and the control's refinement is
+    warm-started from it, not from the step (on a coarse mesh near a closing neck the step can be
+    a spurious minimum the finer model lacks; refined from itself it can stay there: the pear
+    budding at 1e-6 stopped on a 1.02 nm 'neck' at v = 0.805 where the model's is 1.56 nm)."""
+    from casmem.solvers.accuracy import Estimate, vesicle_estimate
+    from casmem.solvers.control import ErrorControl
+    eq = casmem.solve(CFG, set=dict(SCENE, **{"mesh.intervals": 40}))
+    sc = casmem.scene(CFG, set=SCENE)                       # adaptive: solver.accuracy 1e-8
+    est = vesicle_estimate(eq.solution, sc)
+    assert est.solution is not None and est.solution.structure.intervals == 80
+    assert est.worst > 1e-6                                 # 40 intervals miss 1e-8: a breach
+    warm_used = []
+
+    def solve_on(scene, warm, nodes):
+        warm_used.append(warm)
+        return warm                                         # (any converged solution)
+    ErrorControl(sc).improve(sc.with_intervals(40), eq.solution, est, solve_on,
+                             lambda s: Estimate({k: 0.0 for k in est.errors}))
+    assert warm_used and warm_used[0] is est.solution

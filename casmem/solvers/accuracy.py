@@ -114,7 +114,7 @@ def vesicle_estimate(sol: Solution, scene, ipopt_options: Optional[dict] = None)
         return Estimate({k: math.nan for k in OUTPUTS}, seconds=time.perf_counter() - t0)
     values = output_values(fine)
     return Estimate(relative_errors(output_values(sol), values, floors(scene)), values, None,
-                    time.perf_counter() - t0, "ipopt")
+                    time.perf_counter() - t0, "ipopt", fine)
 
 
 def relative_errors(values: dict, refined: dict, fl: dict) -> dict:
@@ -148,6 +148,10 @@ class Estimate:
     indicator: Optional[np.ndarray] = None        # per interval: the local error of psi (module docstring)
     seconds: float = 0.0
     path: str = ""                    # "newton" | "ipopt" | "" (the refined solve failed)
+    # a vesicle's: the solve on every interval halved, the refinement's warm start (it is the
+    # more accurate of the two; from the step itself, a coarse mesh's spurious solution near a
+    # closing neck, a refinement can stay on it)
+    solution: Optional[Solution] = field(default=None, repr=False, compare=False)
 
     @property
     def worst(self) -> float:

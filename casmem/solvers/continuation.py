@@ -30,7 +30,7 @@ from .scene_solver import SceneSolver
 from ..model import energy
 from ..model.scene import Scene, scan_values
 from .outcomes import StepFlag, Stop, StopReason
-from ..transcription.mesh import size_at_least
+from ..transcription.mesh import MAX_INTERVALS, size_at_least
 from ..transcription.solution import Solution
 
 # Landing check near closure. A step that narrows the neck by more than COARSE_NECK_RATIO to
@@ -473,13 +473,18 @@ class Continuation(Driver):
         """Each (name, solution) candidate re-solved on twice the intervals, warm-started from
         it: (rows (not mesh converged, energy, name, solution, the refined neck as text), sorted
         mesh-converged first then by energy; the refined intervals; secs plus the solve seconds)."""
-        n2 = 2 * self.scene.get("mesh.intervals")
-        at = self.scene_at(v).with_intervals(n2)
-        # a minimum the refined model does not have takes IPOPT its whole budget to refuse
-        fine_sc = Scene(dict(at.cfg, solver=dict(at.cfg["solver"], max_iter=min(at.get("solver.max_iter"), 200))))
-        rows = []
+        rows, n2 = [], 0
         for name, c in cands:
             self.check_interrupt()
+            # twice the candidate's own intervals (the error control may have moved the mesh
+            # away from mesh.intervals: twice that could be coarser than the candidate)
+            n2 = min(2 * c.structure.intervals, MAX_INTERVALS)
+            if n2 <= c.structure.intervals:
+                rows.append(Landing(False, E(c), name, c, "not re-solved (the largest mesh)"))
+                continue
+            at = self.scene_at(v).with_intervals(n2)
+            # a minimum the refined model does not have takes IPOPT its whole budget to refuse
+            fine_sc = Scene(dict(at.cfg, solver=dict(at.cfg["solver"], max_iter=min(at.get("solver.max_iter"), 200))))
             ref = SceneSolver(fine_sc).solve(fine_sc, c)
             secs += ref.seconds
             n_ref = ref.neck_radius() if ref.converged else None

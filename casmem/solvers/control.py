@@ -47,7 +47,6 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import accuracy
 from .accuracy import Estimate
 from ..model.physics import R0_NM
 from ..transcription import mesh as meshmod
@@ -169,7 +168,8 @@ class ErrorControl:
             except ValueError:
                 nodes = None                # the arc-length monitor's mesh of that size
             sc = at.with_intervals(n_new)
-            new = solve_on(sc, best_sol, nodes)
+            warm = best.solution if best.solution is not None and nodes is None else best_sol
+            new = solve_on(sc, warm, nodes)
             out.rounds += 1
             if not new.converged:
                 continue

@@ -346,6 +346,8 @@ class Driver:
         if est is None and self.estimate_due(step, k):
             est = step.estimate = self.estimate_of(step.solution)
         if est is not None:
+            if est.solution is not None:        # (the control's warm start, done with: not kept per row)
+                est = step.estimate = replace(est, solution=None)
             errors, j = dict(est.errors), k
         else:
             errors, j = carried(self.steps, k)
