@@ -206,7 +206,8 @@ def run_head(status: str, steps: int, converged: int, planned: Optional[int], re
 @dataclass(frozen=True)
 class SweepResult:
     """A sweep (casmem.sweep): one record per finished case (case.json's contents, in grid
-    order) and the fold curves' rows (sweep.fold_curves).
+    order) and the fold curves' rows (sweep.fold_curves); a vesicle sweep's transition lines
+    between its sweep.branches (lines.csv's rows) and fold lines (fold_lines.csv's rows).
 
     status: finished, no successful case (every case failed), no workers (none could be
     started), interrupted (the finished cases are kept; run it again to finish), write failed.
@@ -224,6 +225,8 @@ class SweepResult:
     plots: tuple = field(default=(), repr=False)
     cusps: tuple = field(default=(), repr=False)      # the fold curves' rows (cusps.csv)
     rows: tuple = field(default=(), repr=False)
+    lines: tuple = field(default=(), repr=False)      # a vesicle sweep's transition lines (lines.csv)
+    fold_lines: tuple = field(default=(), repr=False)  # and fold lines (fold_lines.csv)
 
     def to_frame(self):
         """sweep.csv's rows as a pandas DataFrame (needs pandas)."""

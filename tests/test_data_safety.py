@@ -493,8 +493,8 @@ def test_every_figure_name_is_claimed():
     (casmem.io.folder RUN_PLOTS, SWEEP_PLOTS): a figure added without its name would be written
     over a user's file of that name unchecked."""
     import re
-    from casmem.io.folder import RUN_PLOTS, SWEEP_PLOTS
-    for src, names in (("casmem/io/plots.py", RUN_PLOTS), ("casmem/io/sweep_plots.py", SWEEP_PLOTS)):
+    from casmem.io.folder import RUN_PLOTS, SWEEP_PLOTS, VESICLE_SWEEP_PLOTS
+    for src, names in (("casmem/io/plots.py", RUN_PLOTS), ("casmem/io/sweep_plots.py", SWEEP_PLOTS + VESICLE_SWEEP_PLOTS)):
         text = (ROOT / src).read_text()
         written = set(re.findall(r"""["']([\w.-]+\.png)["']""", text.split('"""', 2)[-1]))
         assert written and written <= set(names), (src, written - set(names))

@@ -58,6 +58,9 @@ RUN_PLOTS = ("profiles.png", "shapes.png", "tip_curvature.png", "force.png", "en
 CASE_FILE = "case.json"
 SWEEP_FILES = ("sweep.csv", "sweep.json", "cusps.csv", "cusps.json", "cases")
 SWEEP_PLOTS = ("phase_diagram.png", "cusp.png")
+# a vesicle sweep's (v, c0) lines and figures besides (casmem.pipeline.sweep, sweep_names)
+VESICLE_SWEEP_FILES = ("lines.csv", "lines.json", "fold_lines.csv", "fold_lines.json")
+VESICLE_SWEEP_PLOTS = ("phase_diagram.png", "branches.png")
 REPORTS = ("check.csv", "check.json")
 KINDS = ("run", "case", "sweep", "files")    # files: a folder casmem only put reports into
 
@@ -183,8 +186,8 @@ def legacy_manifest(d: Path) -> Optional[dict]:
         kind = "case"
     elif isinstance(sweep, dict) and sweep.get("casmem_sweep"):
         kind = "sweep"
-        files.update({n: "sweep" for n in SWEEP_FILES if (d / n).exists()})
-        files.update({n: "plot" for n in SWEEP_PLOTS if (d / n).exists()})
+        files.update({n: "sweep" for n in SWEEP_FILES + VESICLE_SWEEP_FILES if (d / n).exists()})
+        files.update({n: "plot" for n in SWEEP_PLOTS + VESICLE_SWEEP_PLOTS if (d / n).exists()})
     else:
         return None
     if kind == "case" and (d / CASE_FILE).exists():

@@ -8,6 +8,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..model.config import flatten
 from ..model.physics import c0_at_ves
 from ..io.plots import (OK_STATUS, REFERENCE, SEPARATOR, TENSION, PlotList, colormap, column, describe,
                         failure, number, quiet, read_summary, save, subplots, title)
@@ -265,3 +266,160 @@ def _label_cusp_panel(ax, c0: float, tensions: list) -> None:
     ax.set_ylabel(r"$\lambda_0$ (pN/nm)", fontsize=8)
     ax.tick_params(labelsize=7)
     ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
+
+
+# ------------------------------------------------------------------ a vesicle sweep's (v, c0) plane
+BRANCH_COLORS = ("tab:blue", "tab:green", "tab:red", "tab:purple", "tab:orange", "tab:brown", "tab:pink",
+                 "tab:olive", "tab:cyan")
+PAIR_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
+
+def plot_vesicle_sweep(out, cfg: dict, recs: list, lines: list, fold_rows: list, rows_of, log=None) -> PlotList:
+    """A vesicle sweep's figures: phase_diagram.png (the (v, c0) plane with the transition lines,
+    the fold lines, the traced folds of the cases and the limit lines L^pear, L^sto; when c0 is a
+    sweep axis) and branches.png (e against v at each axis value, one colour per branch).
+    `rows_of(record)`: a case's summary rows. A figure that fails is listed in `.failed`."""
+    out = Path(out)
+    made = PlotList()
+    if not recs:
+        return made
+    from ..sweeps.vesicle_lines import first_branch
+    runs = [(r, rows_of(r)) for r in recs]
+    runs = [(r, rows, first_branch(rows)) for r, rows in runs]
+    colors = {b: BRANCH_COLORS[i % len(BRANCH_COLORS)]
+              for i, b in enumerate(dict.fromkeys(r.get("branch") for r in recs))}
+    sub = vesicle_subtitle(cfg, recs)
+    c0_axis = "membrane.spontaneous_curvature" in [cfg["sweep"][a]["key"] for a in ("x", "y")]
+    figures = ((("phase_diagram.png", vesicle_diagram),) if c0_axis else ()) + (("branches.png", branches),)
+    for name, draw in figures:
+        try:
+            with quiet():
+                p = draw(out, cfg, runs, lines, fold_rows, colors, sub)
+        except OSError:
+            raise
+        except Exception as exc:      # the sweep's tables are written: a figure's failure is only noted
+            made.failed.append(failure(name, exc))
+            if log is not None:
+                log(f"casmem sweep: plot failed: {made.failed[-1]}")
+            continue
+        if p is not None:
+            made.append(p)
+    return made
+
+
+def vesicle_subtitle(cfg: dict, recs: list) -> str:
+    """k, R0, the scan and the mesh the cases share."""
+    R0 = math.sqrt(cfg["vesicle"]["area"] / (4 * math.pi))
+    scan = cfg["scan"]
+    parts = [f"k = {number(cfg['membrane']['bending_rigidity'])} pN nm", f"R0 = {number(R0)} nm",
+             "e = E / (8 pi kappa), c0 = 2 C R0"]
+    if scan["parameter"]:
+        parts.append(f"{scan['parameter']} {number(scan['start'])} to {number(scan['stop'])} ({scan['method']}"
+                     + (", some branches their own" if any(k.startswith("scan.") for b in (cfg["sweep"].get("branches")
+                                                                                         or {}).values()
+                                                          for k in flatten(b or {})) else "") + ")")
+    if cfg["mesh"]["intervals"]:
+        parts.append(f"{cfg['mesh']['intervals']} intervals")
+    return SEPARATOR.join(parts)
+
+
+def _c0(rows: list) -> float:
+    for r in rows:
+        try:
+            return float(r["reduced_spontaneous_curvature"])
+        except (KeyError, TypeError, ValueError):
+            continue
+    return math.nan
+
+
+def _traced_folds(rec: dict) -> list:
+    """[(v, turn)] of a case's traced folds."""
+    return [(f["value"], f.get("turn")) for f in rec.get("folds") or [] if f.get("kind") == "traced"]
+
+
+def vesicle_diagram(out: Path, cfg: dict, runs: list, lines: list, fold_rows: list, colors: dict, sub: str) -> Path:
+    from ..sweeps.vesicle_folds import line_points
+    from ..verify import closed_forms as cf
+    fig, ax = subplots(figsize=(8.0, 5.6), layout="constrained")
+    c0s = [c for c in (_c0(rows) for _, rows, _ in runs) if math.isfinite(c)]
+    vmin = min([b["v"][0] for _, _, b in runs if b is not None] + [0.5])
+    # each case's branch: the v it spans before its first jump, at its c0 (the branches side by side)
+    nb = max(1, len(colors))
+    span = (max(c0s) - min(c0s)) if c0s else 1.0
+    gap = 0.012 * max(span, 1.0)
+    for i, (b_label, col) in enumerate(colors.items()):
+        sel = [(rows, b) for r, rows, b in runs if r.get("branch") == b_label and b is not None]
+        for k, (rows, b) in enumerate(sel):
+            y = _c0(rows) + (i - (nb - 1) / 2) * gap
+            ax.plot([b["v"][0], b["v"][-1]], [y, y], "-", color=col, lw=2.5, alpha=0.35,
+                    label=f"{b_label or 'cases'}: v covered" if k == 0 else None)
+    v = np.linspace(cf.SYMMETRIC_LIMIT_V, 0.985, 200)
+    ax.plot(v, cf.limit_line(v, "pear"), "k-", lw=1.3, label=r"$L^{pear}$ (limit shapes, closed form)")
+    vs = np.linspace(0.3, 0.985, 200)
+    ax.plot(vs, cf.limit_line(vs, "stomatocyte"), "k--", lw=1.3, label=r"$L^{sto}$ (closed form)")
+    pairs = list(dict.fromkeys(r["pair"] for r in lines))
+    for j, pair in enumerate(pairs):
+        pts = sorted((r["c0"], r["v"], r["crossing"]) for r in lines
+                     if r["pair"] == pair and r["status"] == "crossing" and r["c0"] is not None)
+        if not pts:
+            continue
+        m = PAIR_MARKERS[j % len(PAIR_MARKERS)]
+        ax.plot([p[1] for p in pts], [p[0] for p in pts], "-" + m, color=f"C{(j + 3) % 10}", ms=5, lw=1.2,
+                label=f"equal energy: {pair}")
+        vmin = min(vmin, min(p[1] for p in pts))
+    for row in fold_rows:
+        pts = line_points(row)
+        if len(pts) > 1:
+            ax.plot([p[1] for p in pts], [p[0] for p in pts], "-", color="tab:orange", lw=2.0,
+                    label=f"fold line{' of ' + row['branch'] if row.get('branch') else ''} ({row['status']})")
+            vmin = min(vmin, min(p[1] for p in pts))
+    folds = [(v_, _c0(rows)) for r, rows, _ in runs for v_, turn in _traced_folds(r) if math.isfinite(_c0(rows))]
+    if folds:
+        ax.plot([f[0] for f in folds], [f[1] for f in folds], "kx", ms=7, label="traced folds of the cases")
+    lo, hi = (min(c0s), max(c0s)) if c0s else (-1.0, 1.0)
+    pad = max(0.5, 0.1 * (hi - lo))
+    ax.set_ylim(lo - pad, hi + pad)
+    ax.set_xlim(max(0.0, vmin - 0.03), 1.0)
+    ax.set_xlabel("reduced volume v")
+    ax.set_ylabel(r"reduced spontaneous curvature $c_0 = 2 C R_0$")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    head = title(fig, cfg.get("name", ""), "the (v, c0) plane: where two branches have equal energy, fold lines, "
+                 "and the limit lines", sub)
+    return save(fig, out / "phase_diagram.png", head, sub)
+
+
+def branches(out: Path, cfg: dict, runs: list, lines: list, fold_rows: list, colors: dict, sub: str) -> Path:
+    """e against v, one panel per axis value, one colour per branch (solid: the rows before a
+    run's first jump; dots: after it, another branch); the crossings marked."""
+    groups: dict = {}
+    for r, rows, b in runs:
+        groups.setdefault(tuple((r.get("axes") or {}).items()), []).append((r, rows, b))
+    n = len(groups)
+    ncol = min(3, n)
+    nrow = math.ceil(n / ncol)
+    fig, axes = subplots(nrow, ncol, figsize=(4.2 * ncol + 0.4, 3.4 * nrow + 0.6), squeeze=False,
+                         layout="constrained")
+    for ax, (key, members) in zip(axes.flat, groups.items()):
+        for r, rows, b in members:
+            col = colors.get(r.get("branch"), "k")
+            ok = [x for x in rows if x.get("status") in OK_STATUS]
+            if ok:
+                ax.plot(column(ok, "reduced_volume"), column(ok, "energy_reduced"), ".", color=col, ms=2.5, alpha=0.5)
+            if b is not None:
+                ax.plot(b["v"], b["e"], "-", color=col, lw=1.5, label=r.get("branch") or "case")
+        xs = [x for x in lines if tuple((x.get("axes") or {}).items()) == key and x["status"] == "crossing"]
+        for x in xs:
+            ax.plot(x["v"], x["e"], "ko", ms=4)
+            ax.annotate(x["pair"], (x["v"], x["e"]), textcoords="offset points", xytext=(4, 4), fontsize=6)
+        c0 = next((_c0(rows) for _, rows, _ in members if math.isfinite(_c0(rows))), math.nan)
+        ax.set_title(", ".join(f"{k} {number(v)}" for k, v in key) + (f" (c0 = {c0:.4g})" if math.isfinite(c0) else ""),
+                     fontsize=8)
+        ax.set_xlabel("reduced volume v", fontsize=8)
+        ax.set_ylabel(r"$e = E / 8\pi\kappa$", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=6)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    head = title(fig, cfg.get("name", ""), "energy branches (solid: each run before its first jump; "
+                 "dots: its other rows; black: equal energy)", sub)
+    return save(fig, out / "branches.png", head, sub)

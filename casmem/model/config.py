@@ -74,7 +74,7 @@ def _scalar(value):
 
 @dataclass(frozen=True)
 class Key:
-    kind: type                  # float, int, str, bool
+    kind: type                  # float, int, str, bool, dict (a mapping, checked by its own function)
     default: Any
     lo: Optional[float] = None  # inclusive bounds unless open_lo/open_hi
     hi: Optional[float] = None
@@ -97,6 +97,8 @@ class Key:
             return ("(" if self.open_lo else "[") + f"{lo}, {hi}" + (")" if self.open_hi else "]")
         if self.kind is bool:
             return "true or false"
+        if self.kind is dict:
+            return "a mapping"
         return "a string"
 
 
@@ -172,7 +174,8 @@ SCHEMA: dict[str, Key] = {
     "sweep.workers": Key(int, 2, 1, 4096, doc="parallel cases (processes)"),
     "sweep.backend": Key(str, "loky", choices=("loky", "multiprocessing", "threading", "dask", "sequential"), nullable=True, doc="joblib backend; dask needs a dask.distributed Client; null: the active joblib.parallel_backend"),
     "sweep.case_plots": Key(bool, False, doc="write each case's plots too"),
-    "sweep.fold_curves": Key(bool, False, doc="also compute, per nonzero C0 of a coat-area sweep, the curve of folds in (lambda0, coat area), its cusp and the open boundary (cusps.csv, cusps.json; the bistable band on phase_diagram.png)"),
+    "sweep.fold_curves": Key(bool, False, doc="also compute, per nonzero C0 of a coat-area sweep, the curve of folds in (lambda0, coat area), its cusp and the open boundary (cusps.csv, cusps.json; the bistable band on phase_diagram.png); a vesicle sweep over sweep.x.key membrane.spontaneous_curvature: per branch whose scan is a vesicle.reduced_volume trace, the fold line of its first traced fold in C, from the first sweep.x value whose case has one to the last (fold_lines.csv, fold_lines.json; drawn on phase_diagram.png)"),
+    "sweep.branches": Key(dict, None, nullable=True, doc="a vesicle sweep's branches: a mapping from a label (letters, digits, _ and -) to the dotted keys that make that branch, e.g. {prolate: {vesicle.start_shape: prolate}, oblate: {vesicle.start_shape: oblate}}; each sweep.x (x sweep.y) value x each branch is one case (cases/<label>_<values>); the energies of every two branches at the same axis values give the transition lines (lines.csv, lines.json; phase_diagram.png, branches.png); null: one branch, the config as given"),
 }
 
 # a vesicle is traced in its reduced volume or spontaneous curvature, either way (casmem.model.methods'
@@ -182,7 +185,7 @@ TOP_LEVEL = ("name", "geometry")
 SECTIONS = ("membrane", "coat", "vesicle", "load", "scan", "mesh", "solver", "output", "sweep")
 PATCH_ONLY = ("membrane.tension", "membrane.pressure", "membrane.patch_radius", "membrane.edge_condition")
 VESICLE_ONLY = ("membrane.spontaneous_curvature", "vesicle.area", "vesicle.reduced_volume",
-                "vesicle.reduced_area_difference", "vesicle.start_shape")
+                "vesicle.reduced_area_difference", "vesicle.start_shape", "sweep.branches")
 _NUMERIC = tuple(k for k, v in SCHEMA.items()
                  if v.kind is float and not k.startswith(("scan.", "solver.", "mesh.", "sweep.")))
 SCANNABLE = tuple(k for k in _NUMERIC if k not in VESICLE_ONLY)          # a patch's
@@ -277,6 +280,9 @@ def _coerce(key: str, spec: Key, value):
     elif spec.kind is str:
         if not isinstance(value, str):
             raise ConfigError(f"{key}: expected a string, got {show(value)}")
+    elif spec.kind is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a mapping, got {show(value)} ({type(value).__name__})")
     if spec.choices and value not in spec.choices:
         raise ConfigError(f"{key}: {show(value)} is not allowed; use {spec.allowed()}")
     if spec.kind in (int, float):
@@ -329,6 +335,8 @@ def resolve(raw: Optional[dict], overrides: Optional[dict] = None) -> dict:
     _sweep_axes(res, set(flat))
     _cross_check(res)
     _check_given(res, set(flat))
+    _sweep_branches(res)
+    _vesicle_fold_lines(res)
     return _nest(res)
 
 
@@ -415,8 +423,80 @@ def _sweep_axes(c: dict, given: set) -> None:
             raise ConfigError(f"sweep.{ax}.spacing: log needs sweep.{ax}.start and sweep.{ax}.stop > 0")
         if c["geometry"] == "vesicle" and key in PATCH_ONLY or c["geometry"] == "patch" and key in VESICLE_ONLY:
             raise ConfigError(f"sweep.{ax}.key: {key} does not apply to geometry: {c['geometry']}")
-    if c["sweep.fold_curves"]:
+    if c["sweep.fold_curves"] and c["geometry"] != "vesicle":
         raise ConfigError("sweep.fold_curves: the fold curves are those of the (lambda0, C0) grid; not with sweep.x")
+
+
+# a branch label names case folders (cases/<label>_<values>): a short plain word
+BRANCH_LABEL = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,39}")
+# what a branch cannot set: the sweep's own keys, and what names or places its cases
+BRANCH_FIXED = ("name", "geometry", "output.", "sweep.")
+
+
+def branch_overrides(cfg: dict) -> dict:
+    """{label: {dotted key: value}} of a resolved config's sweep.branches ({} if null), flattened
+    (a branch may nest its keys as a config does: vesicle: {start_shape: oblate})."""
+    return {label: flatten(keys or {}) for label, keys in (cfg["sweep"].get("branches") or {}).items()}
+
+
+def _sweep_branches(c: dict) -> None:
+    """sweep.branches (a vesicle's; a patch's is refused by _geometry_check): labels fit for
+    folder names, each branch a mapping of dotted keys as --set takes them, none of the sweep's
+    own or an axis key, and each branch's config valid (resolved here, so a bad key or value is
+    named with its branch before any solve)."""
+    branches = c["sweep.branches"]
+    if branches is None:
+        return
+    if not branches:
+        raise ConfigError("sweep.branches: an empty mapping; give at least one branch (label: {key: value}) or null")
+    if c["sweep.x.key"] is None:
+        raise ConfigError("sweep.branches: needs sweep.x.key (each axis value x each branch is one case)")
+    axes = {c["sweep.x.key"], c["sweep.y.key"]} - {None}
+    base = _nest({**c, "sweep.branches": None, "sweep.fold_curves": False})
+    for label, keys in branches.items():
+        if not isinstance(label, str) or not BRANCH_LABEL.fullmatch(label):
+            raise ConfigError(f"sweep.branches: the label {show(label)} is not a plain name (a letter, then up to 39 "
+                              "letters, digits, _ or -; it names the branch's case folders)")
+        where = f"sweep.branches.{label}"
+        if keys is not None and not isinstance(keys, dict):
+            raise ConfigError(f"{where}: expected a mapping of dotted keys to values (e.g. {{vesicle.start_shape: "
+                              f"oblate}}), got {show(keys)} ({type(keys).__name__})")
+        try:
+            flat = flatten(keys or {})
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        for key in flat:
+            if key.startswith(BRANCH_FIXED) or key in BRANCH_FIXED:
+                raise ConfigError(f"{where}: {_name(key)} is the sweep's, not a branch's; set it for the whole sweep")
+            if key in axes:
+                raise ConfigError(f"{where}: {key} is a sweep axis (each case sets it)")
+        try:
+            resolve(base, flat)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+
+
+def _vesicle_fold_lines(c: dict) -> None:
+    """sweep.fold_curves on a vesicle sweep: the fold line in C of a reduced-volume trace, so the
+    axis is membrane.spontaneous_curvature (alone) and some branch (or the config) traces v."""
+    if not c["sweep.fold_curves"] or c["geometry"] != "vesicle":
+        return
+    key = "membrane.spontaneous_curvature"
+    if c["sweep.x.key"] != key or c["sweep.y.key"] is not None:
+        raise ConfigError(f"sweep.fold_curves: a vesicle sweep's fold lines are continued in {key}; it must be "
+                          f"sweep.x.key, with no sweep.y (got sweep.x.key {show(c['sweep.x.key'])}"
+                          + (f", sweep.y.key {c['sweep.y.key']}" if c["sweep.y.key"] else "") + ")")
+    if c["sweep.x.steps"] < 2:
+        raise ConfigError("sweep.fold_curves: a fold line runs from one sweep.x value to the last; needs "
+                          "sweep.x.steps >= 2")
+    scans = [{k: c[k] for k in ("scan.parameter", "scan.method")}]
+    if c["sweep.branches"]:
+        scans = [{k: flatten(b or {}).get(k, c[k]) for k in ("scan.parameter", "scan.method")}
+                 for b in c["sweep.branches"].values()]
+    if not any(s["scan.parameter"] == "vesicle.reduced_volume" and s["scan.method"] == "trace" for s in scans):
+        raise ConfigError("sweep.fold_curves: a vesicle's fold line follows a traced fold in v; no "
+                          + ("branch" if c["sweep.branches"] else "scan") + " is a trace in vesicle.reduced_volume "
+                          "(scan.parameter: vesicle.reduced_volume, scan.method: trace)")
 
 
 def _check_scan(c: dict, scannable, example: str):

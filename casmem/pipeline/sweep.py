@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import socket
 import time
@@ -114,6 +115,8 @@ def base_record(case: Case) -> dict:
     c = case.cfg
     k = c["membrane"]["bending_rigidity"]
     axes = {"axes": dict(case.axes)} if case.axes else {}     # a sweep.x / sweep.y grid: no (lambda0, C0)
+    if case.branch is not None:                               # a vesicle sweep's sweep.branches label
+        axes["branch"] = case.branch
     return {
         "casmem_sweep_case": 1, "complete": False, "case": case.name, "index": list(case.index), **axes,
         "edge_tension_pN_per_nm": None if case.axes else case.tension,
@@ -283,15 +286,18 @@ def run_sweep(cfg: dict, out, workers: Optional[int] = None, backend: Optional[s
     cfg = with_workers(cfg, workers, backend)  # ConfigError before any solve
     workers, backend = cfg["sweep"]["workers"], cfg["sweep"]["backend"]
     cases = plan(cfg, out, overrides)          # ConfigError before any solve
-    with Folder.claim(out, "sweep", sweep_names(plots), force=force, name=cfg["name"],
-                      same_name=default_dir):   # OutputError before any solve
+    with Folder.claim(out, "sweep", sweep_names(plots, cfg.get("geometry") == "vesicle"), force=force,
+                      name=cfg["name"], same_name=default_dir):   # OutputError before any solve
         return _sweep(cfg, out, cases, workers, backend, retry_failed, plots, log)
 
 
-def sweep_names(plots: bool) -> dict:
-    """The files a sweep writes in its folder (name -> role in the manifest)."""
-    from ..io.folder import SWEEP_FILES, SWEEP_PLOTS
-    return {**{n: "sweep" for n in SWEEP_FILES}, **({n: "plot" for n in SWEEP_PLOTS} if plots else {})}
+def sweep_names(plots: bool, vesicle: bool = False) -> dict:
+    """The files a sweep writes in its folder (name -> role in the manifest); a vesicle sweep's
+    lines and figures besides."""
+    from ..io.folder import SWEEP_FILES, SWEEP_PLOTS, VESICLE_SWEEP_FILES, VESICLE_SWEEP_PLOTS
+    files = SWEEP_FILES + (VESICLE_SWEEP_FILES if vesicle else ())
+    figs = SWEEP_PLOTS + (tuple(n for n in VESICLE_SWEEP_PLOTS if n not in SWEEP_PLOTS) if vesicle else ())
+    return {**{n: "sweep" for n in files}, **({n: "plot" for n in figs} if plots else {})}
 
 
 def _sweep(cfg, out, cases, workers, backend, retry_failed, plots, log) -> SweepResult:
@@ -301,6 +307,9 @@ def _sweep(cfg, out, cases, workers, backend, retry_failed, plots, log) -> Sweep
     nt, nc = cfg["sweep"]["tension"]["steps"], cfg["sweep"]["spontaneous_curvature"]["steps"]
     grid_words = f"{nt} tensions x {nc} C0" if not cases or not cases[0].axes else \
         " x ".join(f"{len(g)} {k}" for k, g in axes_of(cfg))
+    nb = len(cfg["sweep"].get("branches") or {})
+    if nb:
+        grid_words += f" x {nb} branches"
     log(f"sweep: {len(cases)} cases ({grid_words}), {skipped} finished earlier (skipped), "
         f"{len(todo)} to compute with {used} worker(s), backend {backend or 'active joblib'} -> {out}")
     t0 = time.perf_counter()
@@ -308,20 +317,29 @@ def _sweep(cfg, out, cases, workers, backend, retry_failed, plots, log) -> Sweep
     status, computed = _compute_cases(out, cases, todo, records, workers, backend, log)
     recs = _ordered(cases, records)
     cusp_rows, t_cases = [], time.perf_counter() - t0
-    if status == "finished":
+    vesicle = cfg.get("geometry") == "vesicle"
+    if status == "finished" and not vesicle:
         cusp_rows, status = _fold_curves(cfg, out, recs, workers, backend, log)
+    fold_rows = []
+    if status == "finished" and vesicle:
+        fold_rows, status = _fold_lines(cfg, out, cases, records, workers, backend, log)
     if status == "finished" and not any(r["classification"] != "failed" for r in recs):
         status = "no successful case"
     wall = time.perf_counter() - t0
     info = dict(started=started, wall_seconds=wall, cases_seconds=t_cases, fold_curves_seconds=wall - t_cases,
                 computed=computed, skipped=skipped, workers=used, backend=backend, status=status)
     made, status = _write_sweep(out, cfg, recs, cusp_rows, info, plots, log)
+    line_rows = []
+    if vesicle:
+        line_rows, more, status = _write_vesicle(out, cfg, recs, fold_rows, plots, status, log)
+        made = made + more
     tally = ", ".join(f"{k} {v}" for k, v in counts(recs).items())
     from ..result import SUCCESS
     return SweepResult(success=SUCCESS[status], status=status,
                        message=f"{status}: {computed} computed, {skipped} skipped; {tally}", out=out,
                        records=tuple(recs), computed=computed, skipped=skipped, wall_seconds=wall, plots=tuple(made),
-                       cusps=tuple(cusp_rows), rows=tuple(table_row(r) for r in recs))
+                       cusps=tuple(cusp_rows), rows=tuple(table_row(r) for r in recs), lines=tuple(line_rows),
+                       fold_lines=tuple(fold_rows))
 
 
 def with_workers(cfg: dict, workers=None, backend="config") -> dict:
@@ -428,6 +446,70 @@ def run_cusps(cfg: dict, out, recs: list, parallel, log) -> list:
     return done
 
 
+def _fold_lines(cfg: dict, out: Path, cases: list, records: dict, workers, backend, log):
+    """(a vesicle sweep's fold lines' rows when sweep.fold_curves asks for them, the sweep's
+    status): each traced branch's line (casmem.sweeps.vesicle_folds), reusing an earlier run's
+    finished line of the same job hash; failures are rows, the cases are kept."""
+    from ..io.vesicle_lines import load_fold_lines, write_fold_lines
+    from ..sweeps.vesicle_folds import lost_fold_line, plan_fold_lines, run_fold_line, unplanned
+    from .pool import WorkersUnavailable
+    jobs = plan_fold_lines(cfg, cases, records)
+    if not jobs:
+        return [], "finished"
+    old = {r.get("hash"): r for r in load_fold_lines(out) if r.get("status") in ("ok", "partial")}
+    rows = {j.branch: old[j.hash] for j in jobs if j.hash in old}
+    rows.update({j.branch: unplanned(j) for j in jobs if j.branch not in rows and (j.why_not or j.cfg is None)})
+    todo = [j for j in jobs if j.branch not in rows]
+    log(f"fold lines: {len(jobs)} traced branch(es), {len(rows)} done earlier or nothing to compute, "
+        f"{len(todo)} to compute")
+    ordered = lambda: [rows[j.branch] for j in jobs if j.branch in rows]
+    try:
+        for r in _parallel(todo, workers, backend, run_fold_line, lambda job, why, persist: lost_fold_line(job, why),
+                           label=lambda j: f"the fold line of branch {j.branch}", log=log):
+            rows[r["branch"]] = r
+            log(f"fold line {r['branch'] or ''} from c0 {r['seed_c0']:.4g}: {r['status']} in {r['seconds']:.1f} s "
+                f"({r['message']})")
+            write_fold_lines(out, ordered())
+        write_fold_lines(out, ordered())
+    except KeyboardInterrupt:
+        log("interrupted in the fold lines: the cases are kept; rerun to finish the fold lines")
+        return ordered(), "interrupted"
+    except WorkersUnavailable as exc:
+        log(f"casmem sweep: {exc}; the cases are kept; --backend sequential runs the fold lines in this process")
+        return ordered(), "no workers"
+    except OSError as exc:
+        log(f"casmem sweep: writing the fold lines in {out} failed ({reason(exc)})")
+        return ordered(), "write failed"
+    return ordered(), "finished"
+
+
+def _write_vesicle(out: Path, cfg: dict, recs: list, fold_rows: list, plots: bool, status: str, log):
+    """A vesicle sweep's transition lines (lines.csv, lines.json: every two branches at the same
+    axis values, casmem.sweeps.vesicle_lines) and its figures (phase_diagram.png, branches.png);
+    (the lines' rows, the plots made, the status)."""
+    from ..io.plots import read_summary
+    from ..io.vesicle_lines import write_lines
+    from ..sweeps.vesicle_lines import STATUSES, transition_lines
+
+    def rows_of(rec):
+        try:
+            return read_summary(out / rec["run_dir"])
+        except OSError:
+            return []
+    rows, made = transition_lines(recs, rows_of), []
+    try:
+        if any(r.get("branch") is not None for r in recs):
+            write_lines(out, rows, STATUSES)
+        if plots and recs:
+            from ..io.sweep_plots import plot_vesicle_sweep
+            made = plot_vesicle_sweep(out, cfg, recs, rows, fold_rows, rows_of, log=log)
+    except OSError as exc:
+        if status != "write failed":
+            log(f"casmem sweep: writing in {out} failed ({reason(exc)}); free space and rerun")
+        status = "write failed"
+    return rows, list(made), status
+
+
 def _write_sweep(out: Path, cfg: dict, recs: list, cusp_rows: list, info: dict, plots: bool, log):
     """sweep.csv, sweep.json and the plots; (the plots made, the status: "write failed" if a
     write failed)."""
@@ -504,13 +586,16 @@ def table_row(rec: dict) -> dict:
         "warnings": "; ".join(rec.get("warnings", [])), "error": rec.get("error") or None,
         "axes": " ".join(f"{k}={v!r}" for k, v in (rec.get("axes") or {}).items()) or None,
     })
+    if rec.get("branch") is not None:       # (a column of a vesicle sweep with sweep.branches only)
+        row["branch"] = rec["branch"]
     return row
 
 
 def write_table(out: Path, recs: list) -> None:
     from ..io.atomic import atomic_write
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    branched = any(r.get("branch") is not None for r in recs)      # a vesicle sweep's sweep.branches
+    w = csv.DictWriter(buf, fieldnames=COLUMNS + (["branch"] if branched else []), lineterminator="\n")
     w.writeheader()
     for r in recs:
         w.writerow(table_row(r))
@@ -528,6 +613,7 @@ def write_provenance(out: Path, cfg: dict, recs: list, invocation: dict) -> None
         pass
     history.append(invocation)
     axes = axes_of(cfg)
+    branches = cfg["sweep"].get("branches") or {}
     if axes:
         grid = {k: g.tolist() for k, g in axes}
     else:
@@ -535,7 +621,8 @@ def write_provenance(out: Path, cfg: dict, recs: list, invocation: dict) -> None
                 "spontaneous_curvature_per_nm": axis(cfg, "spontaneous_curvature").tolist()}
     meta = {
         "casmem_sweep": 1, "config": cfg, "versions": versions(),
-        "grid": grid, "cases": int(np.prod([len(g) for g in grid.values()])), "finished_cases": len(recs),
+        "grid": grid, "cases": int(np.prod([len(g) for g in grid.values()])) * max(1, len(branches)),
+        **({"branches": branches} if branches else {}), "finished_cases": len(recs),
         "counts": counts(recs),
         "classification": {
             "closed": "the neck stop rule fired with no fold on the way",
@@ -554,6 +641,10 @@ def write_provenance(out: Path, cfg: dict, recs: list, invocation: dict) -> None
     atomic_write(p, json.dumps(meta, indent=1, default=json_default).encode())
 
 
+def _g(x) -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.4g}"
+
+
 def main_summary(res: SweepResult) -> str:
     lines = [f"sweep: {res.computed} computed, {res.skipped} skipped in {res.wall_seconds:.1f} s -> {res.out}",
              "  " + ", ".join(f"{k} {v}" for k, v in counts(res.records).items())]
@@ -565,6 +656,14 @@ def main_summary(res: SweepResult) -> str:
                      f"Ves = 1, {len(vc['outside_band_disagree'])} disagree"
                      + "".join(f"; {d['case']} (Ves {d['ves']:.3g}) is {d['classification']}"
                                for d in vc["outside_band_disagree"]))
+    for r in res.lines:
+        lines.append(f"  {r['pair']} at c0 {_g(r['c0'])}: " + (f"v = {r['v']:.5f}, e = {r['e']:.5f}"
+                                                              if r["status"] == "crossing" else r["status"])
+                     + (f" ({r['note']})" if r.get("note") else ""))
+    for r in res.fold_lines:
+        lines.append(f"  fold line {r['branch'] or ''} from c0 {_g(r['seed_c0'])} to {_g(r['stop_c0'])}: {r['status']}"
+                     + (f", {r['points']} points, v {r['first_v']:.5f} .. {r['last_v']:.5f}" if r.get("first_v") is not None
+                        else "") + (f" ({r['message']})" if r["status"] not in ("ok",) else ""))
     for r in res.cusps:
         lines.append(f"  fold curve C0 {r['spontaneous_curvature_per_nm']:.4g} 1/nm: {r['status']}"
                      + (f", bistable for {r['cusp_vesiculation_number']:.4f} > Ves > "

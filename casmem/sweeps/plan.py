@@ -26,6 +26,7 @@ class Case:
     plots: bool = False
     worker_deaths: tuple = ()   # what happened to the worker processes that ran it before (a retry)
     axes: tuple = ()            # ((key, value), ...) of a sweep.x / sweep.y grid (tension, c0 are nan)
+    branch: Optional[str] = None   # the sweep.branches label of a vesicle sweep's case (None: no branches)
 
 
 # --------------------------------------------------------------------- planning
@@ -82,27 +83,36 @@ def axes_of(cfg: dict) -> list:
 
 
 def _axes_plan(cfg: dict, root: Path, overrides: dict) -> list[Case]:
-    """The cases of a sweep.x (x sweep.y) grid: each the config with those keys set."""
+    """The cases of a sweep.x (x sweep.y) grid, each the config with those keys set; with
+    sweep.branches, each grid point once per branch (its keys set too, its label first in the
+    case name: <label>_<values>)."""
     import itertools
     axes = axes_of(cfg)
+    branches = cfgmod.branch_overrides(cfg)
+    labels = list(branches) or [None]
     cases, seen = [], set()
-    for index in itertools.product(*[range(len(g)) for _, g in axes]):
-        vals = tuple((key, float(g[i])) for (key, g), i in zip(axes, index))
-        name = "_".join(f"{v:.6g}" for _, v in vals)
-        if name in seen:
-            raise cfgmod.ConfigError(f"sweep: two grid points print as {name}; use fewer steps")
-        seen.add(name)
-        ov = dict(vals)
-        ov.update(overrides.pop(name, None) or {})
-        try:
-            cc = cfgmod.resolve(cfg, ov)
-        except cfgmod.ConfigError as exc:
-            raise cfgmod.ConfigError(f"{exc} (in the sweep case " + ", ".join(f"{k} = {v:g}" for k, v in vals)
-                                     + ")") from None
-        cc["name"] = f"{cfg['name']} [" + ", ".join(f"{k} {v:.4g}" for k, v in vals) + "]"
-        cc["output"]["dir"] = str(root / name)
-        cases.append(Case(name, index if len(index) == 2 else index + (0,), float("nan"), float("nan"), cc,
-                          str(root / name), config_hash(cc), cfg["sweep"]["case_plots"], axes=vals))
+    for b, label in enumerate(labels):
+        for index in itertools.product(*[range(len(g)) for _, g in axes]):
+            vals = tuple((key, float(g[i])) for (key, g), i in zip(axes, index))
+            name = "_".join(([label] if label else []) + [f"{v:.6g}" for _, v in vals])
+            if name in seen:
+                raise cfgmod.ConfigError(f"sweep: two grid points print as {name}; use fewer steps")
+            seen.add(name)
+            ov = {}
+            if label is not None:     # (the case's own config carries no branches: it is one)
+                ov.update({"sweep.branches": None, "sweep.fold_curves": False, **branches[label]})
+            ov.update(vals)
+            ov.update(overrides.pop(name, None) or {})
+            where = ", ".join(f"{k} = {v:g}" for k, v in vals) + (f", branch {label}" if label else "")
+            try:
+                cc = cfgmod.resolve(cfg, ov)
+            except cfgmod.ConfigError as exc:
+                raise cfgmod.ConfigError(f"{exc} (in the sweep case {where})") from None
+            cc["name"] = f"{cfg['name']} [" + ", ".join(([label] if label else []) + [f"{k} {v:.4g}" for k, v in vals]) + "]"
+            cc["output"]["dir"] = str(root / name)
+            idx = index if len(index) == 2 else index + (0,)
+            cases.append(Case(name, idx + ((b,) if label else ()), float("nan"), float("nan"), cc,
+                              str(root / name), config_hash(cc), cfg["sweep"]["case_plots"], axes=vals, branch=label))
     if overrides:
         raise cfgmod.ConfigError(f"sweep overrides: no case named {next(iter(overrides))}; "
                                  f"names look like {cases[0].name}")
