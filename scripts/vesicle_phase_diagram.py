@@ -24,7 +24,8 @@ published numbers (docs/vesicles.md).
 
 Crossings are the roots of the difference of the two branches' energies, each a cubic spline
 through its rows (steps of 0.01 in v; the spline's error is ~1e-7 in e), on the part of each run
-before its first jump (a run that jumps lands on another branch). Writes OUT/branches_c0_0.png,
+before its first jump (a run that jumps lands on another branch): casmem.sweeps.vesicle_lines,
+which `casmem sweep` uses for a config's sweep.branches. Writes OUT/branches_c0_0.png,
 OUT/pears.png, OUT/phase_diagram.png, OUT/shapes.png, OUT/points.csv, OUT/report.md and
 OUT/lines.json (vesicle_sbl_lines); the runs in OUT/runs/ and OUT/lines.json are reused when they
 exist.
@@ -33,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 import time
@@ -46,6 +46,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import casmem  # noqa: E402
+from casmem.sweeps.vesicle_lines import crossings, first_branch, num  # noqa: E402,F401  (one place for the crossings)
 from casmem.verify import closed_forms as cf  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -136,57 +137,6 @@ def mpear_line(out, quick):
 
 
 # ============================================================================ analysis
-def num(r, k):
-    try:
-        x = float(r.get(k, ""))
-    except (TypeError, ValueError):
-        return math.nan
-    return x
-
-
-def first_branch(rows):
-    """The converged rows before the first jump (a jump lands on another branch), as arrays
-    (v, e, neck nm, pole curvature 1, 2), sorted in v."""
-    out = []
-    for r in rows:
-        if "jump" in (r.get("flag") or "") or r.get("status") not in ("ok", "acceptable"):
-            if out:
-                break
-            continue
-        h = (r.get("pole_curvatures_per_nm") or "nan nan").split()
-        out.append((num(r, "reduced_volume"), num(r, "energy_reduced"), num(r, "neck_radius_nm"),
-                    float(h[0]), float(h[1]), r.get("branch") or "stable"))
-    out.sort(key=lambda t: t[0])
-    # one row per v: a trace's first row repeats the previous run's last, and two points a hair
-    # apart in v make the spline through them swing wildly
-    out = [t for i, t in enumerate(out) if i == 0 or t[0] - out[i - 1][0] > 1e-6]
-    if not out:
-        return None
-    a = np.array([t[:5] for t in out], float)
-    return {"v": a[:, 0], "e": a[:, 1], "neck": a[:, 2], "h1": a[:, 3], "h2": a[:, 4],
-            "branch": [t[5] for t in out]}
-
-
-def crossings(a, b):
-    """The v where the energies of branches a and b are equal (cubic splines on their common range)."""
-    from scipy.interpolate import CubicSpline
-    from scipy.optimize import brentq
-    if a is None or b is None or len(a["v"]) < 4 or len(b["v"]) < 4:
-        return []
-    lo, hi = max(a["v"][0], b["v"][0]), min(a["v"][-1], b["v"][-1])
-    if hi <= lo:
-        return []
-    fa, fb = CubicSpline(a["v"], a["e"]), CubicSpline(b["v"], b["e"])
-    g = lambda v: float(fa(v) - fb(v))
-    t = np.linspace(lo, hi, 400)
-    d = np.array([g(x) for x in t])
-    out = []
-    for i in np.nonzero(np.sign(d[:-1]) * np.sign(d[1:]) < 0)[0]:
-        v = brentq(g, t[i], t[i + 1], xtol=1e-12)
-        out.append((v, float(fa(v))))
-    return out
-
-
 def maximum(b):
     """(v, e) of the largest e of a branch, refined by the parabola through its neighbours."""
     i = int(np.argmax(b["e"]))

@@ -359,13 +359,18 @@ def vesicle_diagram(out: Path, cfg: dict, runs: list, lines: list, fold_rows: li
     ax.plot(vs, cf.limit_line(vs, "stomatocyte"), "k--", lw=1.3, label=r"$L^{sto}$ (closed form)")
     pairs = list(dict.fromkeys(r["pair"] for r in lines))
     for j, pair in enumerate(pairs):
-        pts = sorted((r["c0"], r["v"], r["crossing"]) for r in lines
+        pts = sorted((r["c0"], r["v"], bool(r.get("lowest"))) for r in lines
                      if r["pair"] == pair and r["status"] == "crossing" and r["c0"] is not None)
         if not pts:
             continue
-        m = PAIR_MARKERS[j % len(PAIR_MARKERS)]
-        ax.plot([p[1] for p in pts], [p[0] for p in pts], "-" + m, color=f"C{(j + 3) % 10}", ms=5, lw=1.2,
-                label=f"equal energy: {pair}")
+        m, col = PAIR_MARKERS[j % len(PAIR_MARKERS)], f"C{(j + 3) % 10}"
+        # the line through the points; filled: a transition of the lowest branch, open: metastable
+        ax.plot([p[1] for p in pts], [p[0] for p in pts], "-" if all(p[2] for p in pts) else ":", color=col, lw=1.2)
+        for low, words in ((True, "lowest"), (False, "metastable")):
+            sel = [p for p in pts if p[2] == low]
+            if sel:
+                ax.plot([p[1] for p in sel], [p[0] for p in sel], m, color=col, ms=6, mfc=col if low else "w",
+                        label=f"equal energy {pair} ({words})")
         vmin = min(vmin, min(p[1] for p in pts))
     for row in fold_rows:
         pts = line_points(row)
@@ -408,9 +413,10 @@ def branches(out: Path, cfg: dict, runs: list, lines: list, fold_rows: list, col
             if b is not None:
                 ax.plot(b["v"], b["e"], "-", color=col, lw=1.5, label=r.get("branch") or "case")
         xs = [x for x in lines if tuple((x.get("axes") or {}).items()) == key and x["status"] == "crossing"]
-        for x in xs:
-            ax.plot(x["v"], x["e"], "ko", ms=4)
-            ax.annotate(x["pair"], (x["v"], x["e"]), textcoords="offset points", xytext=(4, 4), fontsize=6)
+        for k, x in enumerate(sorted(xs, key=lambda x: x["v"])):
+            ax.plot(x["v"], x["e"], "ko", ms=4, mfc="k" if x.get("lowest") else "w")
+            ax.annotate(x["pair"], (x["v"], x["e"]), textcoords="offset points", xytext=(4, 4 + 9 * (k % 3)),
+                        fontsize=6)
         c0 = next((_c0(rows) for _, rows, _ in members if math.isfinite(_c0(rows))), math.nan)
         ax.set_title(", ".join(f"{k} {number(v)}" for k, v in key) + (f" (c0 = {c0:.4g})" if math.isfinite(c0) else ""),
                      fontsize=8)
@@ -421,5 +427,5 @@ def branches(out: Path, cfg: dict, runs: list, lines: list, fold_rows: list, col
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
     head = title(fig, cfg.get("name", ""), "energy branches (solid: each run before its first jump; "
-                 "dots: its other rows; black: equal energy)", sub)
+                 "dots: its other rows; black: equal energy, open where another branch is lower)", sub)
     return save(fig, out / "branches.png", head, sub)

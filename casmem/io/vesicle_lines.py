@@ -12,7 +12,7 @@ from pathlib import Path
 from .atomic import atomic_write
 from .provenance import json_default
 
-LINE_COLUMNS = ["pair", "branch_a", "branch_b", "c0", "spontaneous_curvature_per_nm", "v", "e", "status", "crossing",
+LINE_COLUMNS = ["pair", "branch_a", "branch_b", "c0", "spontaneous_curvature_per_nm", "v", "e", "status", "lowest", "crossing",
                 "v_range_a", "v_range_b", "case_a", "case_b", "axes", "note"]
 FOLD_COLUMNS = ["branch", "status", "seed_case", "seed_c0", "seed_spontaneous_curvature_per_nm", "stop_c0",
                 "stop_spontaneous_curvature_per_nm", "first_c0", "first_v", "first_e", "last_c0", "last_v", "last_e",
@@ -49,6 +49,8 @@ def write_lines(out, rows: list, statuses: dict) -> None:
         "v, e": "the reduced volume where the two branches' energies e = E / (8 pi kappa) are equal, and that e",
         "c0": "2 C R0, C = spontaneous_curvature_per_nm (1/nm), R0 = sqrt(A / 4 pi)",
         "v_range_a, v_range_b": "the v each branch spans before its first jump (or traced fold)",
+        "lowest": "a crossing below every other branch computed at these axis values: a transition of the lowest "
+                  "branch (SBL's D lines); false: between metastable branches",
         "status": statuses}, "lines": _clean(rows)}
     atomic_write(out / "lines.json", json.dumps(meta, indent=1, default=json_default).encode())
 

@@ -22,11 +22,13 @@ import numpy as np
 SAME_TOL = 1e-6
 
 STATUSES = {
-    "crossing": "the two branches' energies are equal at v (one row per crossing)",
+    "crossing": "the two branches' energies are equal at v (one row per crossing); lowest: no other branch "
+                "computed at these axis values is below it there (a transition of the lowest branch; false: "
+                "between metastable branches)",
     "no crossing": "both branches span a common range of v and neither crosses the other there (note: which is lower)",
     "no common range": "the two branches' ranges of v do not overlap",
     "same branch": f"the two runs' energies agree to {SAME_TOL:g} in e over their common range: one branch",
-    "missing": "a case failed or has fewer than 4 rows on its branch",
+    "missing": "a case has fewer than 4 converged rows before its first jump (or none: it failed)",
 }
 
 
@@ -112,6 +114,18 @@ def compare(a, b, names=("a", "b")) -> tuple:
     return "no crossing", [], f"{low} is lower on v {lo:.4g}..{hi:.4g}"
 
 
+def lower_branches(v: float, e: float, others: dict) -> list:
+    """The labels of `others` ({label: branch}) whose energy at v, inside their range, is below e
+    (by more than SAME_TOL): a crossing above another branch is between metastable branches."""
+    from scipy.interpolate import CubicSpline
+    out = []
+    for name, x in others.items():
+        if x is not None and len(x["v"]) >= 4 and x["v"][0] <= v <= x["v"][-1]:
+            if float(CubicSpline(x["v"], x["e"])(v)) < e - SAME_TOL:
+                out.append(name)
+    return out
+
+
 def _range(x) -> Optional[str]:
     return None if x is None else f"{x['v'][0]:.6g}..{x['v'][-1]:.6g}"
 
@@ -126,9 +140,12 @@ def transition_lines(recs: list, rows_of: Callable[[dict], list]) -> list:
             groups.setdefault(tuple((r.get("axes") or {}).items()), []).append(r)
     out = []
     for axes, rs in groups.items():
-        rows = {r["branch"]: ([] if r.get("classification") == "failed" else rows_of(r)) for r in rs}
+        # (a failed case's converged rows are still its branch: e.g. an oblate that loses its
+        # stability before the scan's end)
+        rows = {r["branch"]: rows_of(r) for r in rs}
         cases = {r["branch"]: r for r in rs}
         br = {k: first_branch(v) for k, v in rows.items()}
+        start = len(out)
         for a, b in combinations(list(cases), 2):
             status, xs, note = compare(br[a], br[b], (a, b))
             first = next((x for x in rows[a] + rows[b] if math.isfinite(num(x, "reduced_spontaneous_curvature"))), {})
@@ -138,7 +155,22 @@ def transition_lines(recs: list, rows_of: Callable[[dict], list]) -> list:
                     "c0": num(first, "reduced_spontaneous_curvature"),
                     "v_range_a": _range(br[a]), "v_range_b": _range(br[b]), "status": status, "note": note}
             if not xs:
-                out.append(dict(base, v=None, e=None, crossing=None))
+                out.append(dict(base, v=None, e=None, crossing=None, lowest=None))
             for k, (v, e) in enumerate(xs):
-                out.append(dict(base, v=float(v), e=float(e), crossing=f"{k + 1} of {len(xs)}"))
+                low = lower_branches(v, e, {n: x for n, x in br.items() if n not in (a, b)})
+                out.append(dict(base, v=float(v), e=float(e), crossing=f"{k + 1} of {len(xs)}", lowest=not low,
+                                note="; ".join(filter(None, [note] + ([f"metastable: {', '.join(low)} lower"]
+                                                                      if low else [])))))
+        _same_branch_notes(out[start:])
     return out
+
+
+def _same_branch_notes(rows: list) -> None:
+    """A crossing with a run that is an earlier run's branch ("same branch" at these axis values)
+    says so: it repeats the earlier one's crossing."""
+    same = [(r["branch_a"], r["branch_b"]) for r in rows if r["status"] == "same branch"]
+    for r in rows:
+        for x, y in same:           # (y: the later label, the run that landed on x's branch)
+            if r["status"] == "crossing" and y in (r["branch_a"], r["branch_b"]) and x not in \
+                    (r["branch_a"], r["branch_b"]):
+                r["note"] = "; ".join(filter(None, [r["note"], f"{y} is on {x}'s branch here"]))
