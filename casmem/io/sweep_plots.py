@@ -323,13 +323,17 @@ def vesicle_subtitle(cfg: dict, recs: list) -> str:
     return SEPARATOR.join(parts)
 
 
-def _c0(rows: list) -> float:
+def _c0(rows: list, rec: Optional[dict] = None, cfg: Optional[dict] = None) -> float:
+    """The c0 of a case: its rows', or (none converged) its axis value of C times 2 R0."""
     for r in rows:
         try:
             return float(r["reduced_spontaneous_curvature"])
         except (KeyError, TypeError, ValueError):
             continue
-    return math.nan
+    C = ((rec or {}).get("axes") or {}).get("membrane.spontaneous_curvature")
+    if C is None or cfg is None:
+        return math.nan
+    return 2 * C * math.sqrt(cfg["vesicle"]["area"] / (4 * math.pi))
 
 
 def _traced_folds(rec: dict) -> list:
@@ -341,7 +345,8 @@ def vesicle_diagram(out: Path, cfg: dict, runs: list, lines: list, fold_rows: li
     from ..sweeps.vesicle_folds import line_points
     from ..verify import closed_forms as cf
     fig, ax = subplots(figsize=(8.0, 5.6), layout="constrained")
-    c0s = [c for c in (_c0(rows) for _, rows, _ in runs) if math.isfinite(c)]
+    c0s = [c for c in (_c0(rows, r, cfg) for r, rows, _ in runs) if math.isfinite(c)]
+    c0s += [p[0] for row in fold_rows for p in line_points(row)]
     vmin = min([b["v"][0] for _, _, b in runs if b is not None] + [0.5])
     # each case's branch: the v it spans before its first jump, at its c0 (the branches side by side)
     nb = max(1, len(colors))
@@ -381,6 +386,11 @@ def vesicle_diagram(out: Path, cfg: dict, runs: list, lines: list, fold_rows: li
     folds = [(v_, _c0(rows)) for r, rows, _ in runs for v_, turn in _traced_folds(r) if math.isfinite(_c0(rows))]
     if folds:
         ax.plot([f[0] for f in folds], [f[1] for f in folds], "kx", ms=7, label="traced folds of the cases")
+    lost = [(r["scan"]["start"], _c0(rows, r, cfg)) for r, rows, b in runs if b is None]
+    lost = [q for q in lost if q[0] is not None and math.isfinite(q[1])]
+    if lost:
+        ax.plot([q[0] for q in lost], [q[1] for q in lost], "o", color="0.5", mfc="w", ms=7,
+                label="a case with no converged row (at its scan.start)")
     lo, hi = (min(c0s), max(c0s)) if c0s else (-1.0, 1.0)
     pad = max(0.5, 0.1 * (hi - lo))
     ax.set_ylim(lo - pad, hi + pad)
@@ -423,7 +433,8 @@ def branches(out: Path, cfg: dict, runs: list, lines: list, fold_rows: list, col
         ax.set_xlabel("reduced volume v", fontsize=8)
         ax.set_ylabel(r"$e = E / 8\pi\kappa$", fontsize=8)
         ax.tick_params(labelsize=7)
-        ax.legend(fontsize=6)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
     head = title(fig, cfg.get("name", ""), "energy branches (solid: each run before its first jump; "

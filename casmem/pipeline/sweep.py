@@ -465,9 +465,10 @@ def _fold_lines(cfg: dict, out: Path, cases: list, records: dict, workers, backe
     ordered = lambda: [rows[j.branch] for j in jobs if j.branch in rows]
     try:
         for r in _parallel(todo, workers, backend, run_fold_line, lambda job, why, persist: lost_fold_line(job, why),
-                           label=lambda j: f"the fold line of branch {j.branch}", log=log):
+                           label=lambda j: f"the fold line of branch {j.branch or '(the config)'}", log=log):
             rows[r["branch"]] = r
-            log(f"fold line {r['branch'] or ''} from c0 {r['seed_c0']:.4g}: {r['status']} in {r['seconds']:.1f} s "
+            log(f"fold line{' of ' + r['branch'] if r['branch'] else ''} from c0 {r['seed_c0']:.4g}: {r['status']} "
+                f"in {r['seconds']:.1f} s "
                 f"({r['message']})")
             write_fold_lines(out, ordered())
         write_fold_lines(out, ordered())
@@ -661,7 +662,8 @@ def main_summary(res: SweepResult) -> str:
                                                               if r["status"] == "crossing" else r["status"])
                      + (f" ({r['note']})" if r.get("note") else ""))
     for r in res.fold_lines:
-        lines.append(f"  fold line {r['branch'] or ''} from c0 {_g(r['seed_c0'])} to {_g(r['stop_c0'])}: {r['status']}"
+        lines.append(f"  fold line{' of ' + r['branch'] if r['branch'] else ''} from c0 {_g(r['seed_c0'])} to "
+                     f"{_g(r['stop_c0'])}: {r['status']}"
                      + (f", {r['points']} points, v {r['first_v']:.5f} .. {r['last_v']:.5f}" if r.get("first_v") is not None
                         else "") + (f" ({r['message']})" if r["status"] not in ("ok",) else ""))
     for r in res.cusps:
