@@ -105,24 +105,22 @@ def runs(jobs, out, workers):
         return {n: (r, f, st) for n, r, f, st in pool.map(_run, todo)}
 
 
-def sweep(out, workers, shape, quick, extra=None):
-    """The c0 grid of configs/vesicle-phase-diagram.yaml for one start shape (casmem.sweep):
-    {c0: rows}."""
-    over = {"vesicle.start_shape": shape, "sweep.workers": workers}
-    if shape == "stomatocyte":
-        # from v = 0.56: at c0 = -0.5 the nested spheres at v = 0.5 start with a neck below 2 nm
-        over.update({"vesicle.reduced_volume": 0.56, "scan.start": 0.56, "scan.stop": 0.8, "scan.steps": 25})
+def sweep(out, workers, quick, extra=None):
+    """The c0 grid of configs/vesicle-phase-diagram.yaml, its branches (prolate, oblate,
+    stomatocyte: sweep.branches) in one casmem.sweep: ({branch: {c0: rows}}, its transition lines)."""
+    over = {"sweep.workers": workers}
     if quick:
         over.update({"sweep.x.steps": 3, "mesh.intervals": 100})
     over.update(extra or {})
-    res = casmem.sweep(str(CONFIGS / "vesicle-phase-diagram.yaml"), set=over, out=Path(out) / "sweeps" / shape,
-                       plots=False, log=lambda s: print("  " + s, flush=True))
+    d = Path(out) / "sweeps" / "branches"
+    res = casmem.sweep(str(CONFIGS / "vesicle-phase-diagram.yaml"), set=over, out=d, plots=False,
+                       log=lambda s: print("  " + s, flush=True))
     table = {}
     for rec in res.records:
         c = rec["axes"]["membrane.spontaneous_curvature"] * 2 * R0
-        p = Path(out) / "sweeps" / shape / rec["run_dir"] / "summary.csv"
-        table[round(c, 6)] = list(csv.DictReader(open(p))) if p.exists() else []
-    return table
+        p = d / rec["run_dir"] / "summary.csv"
+        table.setdefault(rec["branch"], {})[round(c, 6)] = list(csv.DictReader(open(p))) if p.exists() else []
+    return table, list(res.lines)
 
 
 def mpear_line(out, quick):
@@ -411,7 +409,7 @@ def main(argv=None):
 
     # 3. the (v, c0) plane: sweeps of the three branches
     print("sweeps ...", flush=True)
-    S = {shape: sweep(out, a.workers, shape, a.quick) for shape in ("prolate", "oblate", "stomatocyte")}
+    S, _ = sweep(out, a.workers, a.quick)
     sweep_sto = []      # D^sto from the sweep's stomatocytes (nested spheres at v = 0.56), a check
     for c0 in sorted(S["prolate"]):
         pro, obl = first_branch(S["prolate"][c0]), first_branch(S["oblate"].get(c0, []))

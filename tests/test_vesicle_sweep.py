@@ -181,7 +181,7 @@ def independent_d_pro_obl():
 def test_a_two_branch_sweep_finds_d_pro_obl_and_resumes(tmp_path):
     """prolate and oblate at c0 = 0 on 60 intervals, rows 0.01 apart: their crossing (lines.csv)
     against separate solves on 120 intervals that bracket it in [0.650, 0.652] (SBL quote ~0.65;
-    docs/vesicles.md: 0.6511); then a rerun computes nothing and writes the same lines."""
+    docs/vesicles.md: 0.6511), to 5e-5 of their chord's root; then a rerun computes nothing and writes the same lines."""
     cfg = cfgmod.resolve(raw())
     out = tmp_path / "sw"
     res = sw.run_sweep(cfg, out, log=lambda s: None)
@@ -192,7 +192,7 @@ def test_a_two_branch_sweep_finds_d_pro_obl_and_resumes(tmp_path):
     assert (row["pair"], row["status"], float(row["c0"])) == ("prolate/oblate", "crossing", 0.0)
     v = float(row["v"])
     vs, root = independent_d_pro_obl()
-    assert vs[0] < v < vs[1] and abs(v - root) < 2e-4
+    assert vs[0] < v < vs[1] and abs(v - root) < 5e-5          # (measured: 5.5e-6)
     table = list(csv.DictReader(open(out / "sweep.csv")))
     assert [r["branch"] for r in table] == ["prolate", "oblate"] and table[0]["case"] == "prolate_0"
     assert json.loads((out / "cases" / "oblate_0" / "case.json").read_text())["branch"] == "oblate"
