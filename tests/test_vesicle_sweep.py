@@ -114,7 +114,8 @@ def test_no_branches_keeps_the_case_names_and_configs():
 # ------------------------------------------------------------------ the crossing finder
 def rows(vs, f, branch="stable", **at):
     """Synthetic summary rows of a branch e = f(v); `at` maps an index to extra fields."""
-    out = [{"reduced_volume": repr(float(v)), "energy_reduced": repr(float(f(v))), "status": "ok", "flag": "", "branch": branch,
+    out = [{"reduced_volume": repr(float(v)), "energy_reduced": repr(float(f(v))), "status": "ok", "flag": "",
+            "branch": branch,
             "neck_radius_nm": "", "pole_curvatures_per_nm": "0.01 0.01", "reduced_spontaneous_curvature": "0.0",
             "membrane_spontaneous_curvature_per_nm": "0.0"} for v in vs]
     for i, extra in at.items():
@@ -150,7 +151,8 @@ def test_only_the_rows_before_the_first_jump_or_fold_are_a_branch():
 def test_pairs_without_a_crossing_are_rows_with_their_status():
     vs = np.round(np.arange(0.99, 0.5, -0.01), 6)
     recs = [{"case": f"{b}_0", "branch": b, "axes": {"membrane.spontaneous_curvature": 0.0},
-             "classification": "failed" if b in ("q", "failed") else "open"} for b in ("p", "q", "same", "high", "failed")]
+             "classification": "failed" if b in ("q", "failed") else "open"}
+            for b in ("p", "q", "same", "high", "failed")]
     data = {"p": rows(vs, lambda v: 1 + v * v), "q": rows(vs, lambda v: 1.2 + v / 2),
             "same": rows(vs, lambda v: 1 + v * v + 1e-9 * math.sin(50 * v)),     # the p branch, solver noise apart
             "high": rows(np.round(np.arange(0.45, 0.3, -0.01), 6), lambda v: 3.0), "failed": []}
@@ -165,8 +167,8 @@ def test_pairs_without_a_crossing_are_rows_with_their_status():
 
 # ------------------------------------------------------------------ a real sweep
 def independent_d_pro_obl():
-    """D^{pro/obl} at c0 = 0 from separate solves (casmem.solve, each from its own spheroid, the
-    default error control) at v = 0.650 and 0.652: the bracket and the root of the chord."""
+    """D^{pro/obl} at c0 = 0 from separate solves (casmem.solve, each from its own spheroid, on 120
+    intervals) at v = 0.650 and 0.652: the bracket and the root of the chord."""
     def e(v, shape):
         eq = casmem.solve({"geometry": "vesicle", "vesicle": {"reduced_volume": v, "start_shape": shape},
                            "mesh": {"intervals": 120}, "solver": {"error_every": 0}})
@@ -181,7 +183,8 @@ def independent_d_pro_obl():
 def test_a_two_branch_sweep_finds_d_pro_obl_and_resumes(tmp_path):
     """prolate and oblate at c0 = 0 on 60 intervals, rows 0.01 apart: their crossing (lines.csv)
     against separate solves on 120 intervals that bracket it in [0.650, 0.652] (SBL quote ~0.65;
-    docs/vesicles.md: 0.6511), to 5e-5 of their chord's root; then a rerun computes nothing and writes the same lines."""
+    docs/vesicles.md: 0.6511), to 5e-5 of their chord's root; then a rerun computes nothing and
+    writes the same lines."""
     cfg = cfgmod.resolve(raw())
     out = tmp_path / "sw"
     res = sw.run_sweep(cfg, out, log=lambda s: None)

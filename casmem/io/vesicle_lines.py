@@ -12,8 +12,8 @@ from pathlib import Path
 from .atomic import atomic_write
 from .provenance import json_default
 
-LINE_COLUMNS = ["pair", "branch_a", "branch_b", "c0", "spontaneous_curvature_per_nm", "v", "e", "status", "lowest", "crossing",
-                "v_range_a", "v_range_b", "case_a", "case_b", "axes", "note"]
+LINE_COLUMNS = ["pair", "branch_a", "branch_b", "c0", "spontaneous_curvature_per_nm", "v", "e", "status", "lowest",
+                "crossing", "v_range_a", "v_range_b", "case_a", "case_b", "axes", "note"]
 FOLD_COLUMNS = ["branch", "status", "seed_case", "seed_c0", "seed_spontaneous_curvature_per_nm", "stop_c0",
                 "stop_spontaneous_curvature_per_nm", "first_c0", "first_v", "first_e", "last_c0", "last_v", "last_e",
                 "points", "solves", "intervals", "seconds", "message"]

@@ -664,8 +664,9 @@ def main_summary(res: SweepResult) -> str:
     for r in res.fold_lines:
         lines.append(f"  fold line{' of ' + r['branch'] if r['branch'] else ''} from c0 {_g(r['seed_c0'])} to "
                      f"{_g(r['stop_c0'])}: {r['status']}"
-                     + (f", {r['points']} points, v {r['first_v']:.5f} .. {r['last_v']:.5f}" if r.get("first_v") is not None
-                        else "") + (f" ({r['message']})" if r["status"] not in ("ok",) else ""))
+                     + (f", {r['points']} points, v {r['first_v']:.5f} .. {r['last_v']:.5f}"
+                        if r.get("first_v") is not None else "")
+                     + (f" ({r['message']})" if r["status"] != "ok" else ""))
     for r in res.cusps:
         lines.append(f"  fold curve C0 {r['spontaneous_curvature_per_nm']:.4g} 1/nm: {r['status']}"
                      + (f", bistable for {r['cusp_vesiculation_number']:.4f} > Ves > "

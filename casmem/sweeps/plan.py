@@ -108,7 +108,8 @@ def _axes_plan(cfg: dict, root: Path, overrides: dict) -> list[Case]:
                 cc = cfgmod.resolve(cfg, ov)
             except cfgmod.ConfigError as exc:
                 raise cfgmod.ConfigError(f"{exc} (in the sweep case {where})") from None
-            cc["name"] = f"{cfg['name']} [" + ", ".join(([label] if label else []) + [f"{k} {v:.4g}" for k, v in vals]) + "]"
+            shown = ([label] if label else []) + [f"{k} {v:.4g}" for k, v in vals]
+            cc["name"] = f"{cfg['name']} [" + ", ".join(shown) + "]"
             cc["output"]["dir"] = str(root / name)
             idx = index if len(index) == 2 else index + (0,)
             cases.append(Case(name, idx + ((b,) if label else ()), float("nan"), float("nan"), cc,
