@@ -13,7 +13,7 @@ published numbers (docs/vesicles.md).
    curvatures, as "C1^pear (traced)"), D^pear (pear and prolate-1 of equal energy; at c0 = 3.3 from
    a pear continued to narrower necks, NARROW_PEARS), the prolate-1 maximum.
 3. The (v, c0) plane: `casmem sweep` of configs/vesicle-phase-diagram.yaml (sweep.x over c0) for
-   the prolate, oblate and stomatocyte branches; at each c0 the crossings (transition lines
+   the prolate, oblate and stomatocyte branches (its sweep.branches: one sweep, OUT/sweeps/branches); at each c0 the crossings (transition lines
    D^{pro/obl}, D^{sto}); the pear branch at each c0 of PEARS (its start v in the stable range)
    continued up (its fold M^pear, traced) and down to a 2 nm neck, with prolate-1 (D^pear); D^sto
    and the oblate's loss of stability from scripts/vesicle_sbl_lines.py (the stomatocyte carried
