@@ -13,7 +13,7 @@ published numbers (docs/vesicles.md).
    curvatures, as "C1^pear (traced)"), D^pear (pear and prolate-1 of equal energy; at c0 = 3.3 from
    a pear continued to narrower necks, NARROW_PEARS), the prolate-1 maximum.
 3. The (v, c0) plane: `casmem sweep` of configs/vesicle-phase-diagram.yaml (sweep.x over c0) for
-   the prolate, oblate and stomatocyte branches; at each c0 the crossings (transition lines
+   the prolate, oblate and stomatocyte branches (its sweep.branches: one sweep, OUT/sweeps/branches); at each c0 the crossings (transition lines
    D^{pro/obl}, D^{sto}); the pear branch at each c0 of PEARS (its start v in the stable range)
    continued up (its fold M^pear, traced) and down to a 2 nm neck, with prolate-1 (D^pear); D^sto
    and the oblate's loss of stability from scripts/vesicle_sbl_lines.py (the stomatocyte carried
@@ -24,7 +24,8 @@ published numbers (docs/vesicles.md).
 
 Crossings are the roots of the difference of the two branches' energies, each a cubic spline
 through its rows (steps of 0.01 in v; the spline's error is ~1e-7 in e), on the part of each run
-before its first jump (a run that jumps lands on another branch). Writes OUT/branches_c0_0.png,
+before its first jump (a run that jumps lands on another branch): casmem.sweeps.vesicle_lines,
+which `casmem sweep` uses for a config's sweep.branches. Writes OUT/branches_c0_0.png,
 OUT/pears.png, OUT/phase_diagram.png, OUT/shapes.png, OUT/points.csv, OUT/report.md and
 OUT/lines.json (vesicle_sbl_lines); the runs in OUT/runs/ and OUT/lines.json are reused when they
 exist.
@@ -33,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 import time
@@ -46,6 +46,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import casmem  # noqa: E402
+from casmem.sweeps.vesicle_lines import crossings, first_branch, num  # noqa: E402,F401  (one place for the crossings)
 from casmem.verify import closed_forms as cf  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -104,24 +105,22 @@ def runs(jobs, out, workers):
         return {n: (r, f, st) for n, r, f, st in pool.map(_run, todo)}
 
 
-def sweep(out, workers, shape, quick, extra=None):
-    """The c0 grid of configs/vesicle-phase-diagram.yaml for one start shape (casmem.sweep):
-    {c0: rows}."""
-    over = {"vesicle.start_shape": shape, "sweep.workers": workers}
-    if shape == "stomatocyte":
-        # from v = 0.56: at c0 = -0.5 the nested spheres at v = 0.5 start with a neck below 2 nm
-        over.update({"vesicle.reduced_volume": 0.56, "scan.start": 0.56, "scan.stop": 0.8, "scan.steps": 25})
+def sweep(out, workers, quick, extra=None):
+    """The c0 grid of configs/vesicle-phase-diagram.yaml, its branches (prolate, oblate,
+    stomatocyte: sweep.branches) in one casmem.sweep: ({branch: {c0: rows}}, its transition lines)."""
+    over = {"sweep.workers": workers}
     if quick:
         over.update({"sweep.x.steps": 3, "mesh.intervals": 100})
     over.update(extra or {})
-    res = casmem.sweep(str(CONFIGS / "vesicle-phase-diagram.yaml"), set=over, out=Path(out) / "sweeps" / shape,
-                       plots=False, log=lambda s: print("  " + s, flush=True))
+    d = Path(out) / "sweeps" / "branches"
+    res = casmem.sweep(str(CONFIGS / "vesicle-phase-diagram.yaml"), set=over, out=d, plots=False,
+                       log=lambda s: print("  " + s, flush=True))
     table = {}
     for rec in res.records:
         c = rec["axes"]["membrane.spontaneous_curvature"] * 2 * R0
-        p = Path(out) / "sweeps" / shape / rec["run_dir"] / "summary.csv"
-        table[round(c, 6)] = list(csv.DictReader(open(p))) if p.exists() else []
-    return table
+        p = d / rec["run_dir"] / "summary.csv"
+        table.setdefault(rec["branch"], {})[round(c, 6)] = list(csv.DictReader(open(p))) if p.exists() else []
+    return table, list(res.lines)
 
 
 def mpear_line(out, quick):
@@ -136,57 +135,6 @@ def mpear_line(out, quick):
 
 
 # ============================================================================ analysis
-def num(r, k):
-    try:
-        x = float(r.get(k, ""))
-    except (TypeError, ValueError):
-        return math.nan
-    return x
-
-
-def first_branch(rows):
-    """The converged rows before the first jump (a jump lands on another branch), as arrays
-    (v, e, neck nm, pole curvature 1, 2), sorted in v."""
-    out = []
-    for r in rows:
-        if "jump" in (r.get("flag") or "") or r.get("status") not in ("ok", "acceptable"):
-            if out:
-                break
-            continue
-        h = (r.get("pole_curvatures_per_nm") or "nan nan").split()
-        out.append((num(r, "reduced_volume"), num(r, "energy_reduced"), num(r, "neck_radius_nm"),
-                    float(h[0]), float(h[1]), r.get("branch") or "stable"))
-    out.sort(key=lambda t: t[0])
-    # one row per v: a trace's first row repeats the previous run's last, and two points a hair
-    # apart in v make the spline through them swing wildly
-    out = [t for i, t in enumerate(out) if i == 0 or t[0] - out[i - 1][0] > 1e-6]
-    if not out:
-        return None
-    a = np.array([t[:5] for t in out], float)
-    return {"v": a[:, 0], "e": a[:, 1], "neck": a[:, 2], "h1": a[:, 3], "h2": a[:, 4],
-            "branch": [t[5] for t in out]}
-
-
-def crossings(a, b):
-    """The v where the energies of branches a and b are equal (cubic splines on their common range)."""
-    from scipy.interpolate import CubicSpline
-    from scipy.optimize import brentq
-    if a is None or b is None or len(a["v"]) < 4 or len(b["v"]) < 4:
-        return []
-    lo, hi = max(a["v"][0], b["v"][0]), min(a["v"][-1], b["v"][-1])
-    if hi <= lo:
-        return []
-    fa, fb = CubicSpline(a["v"], a["e"]), CubicSpline(b["v"], b["e"])
-    g = lambda v: float(fa(v) - fb(v))
-    t = np.linspace(lo, hi, 400)
-    d = np.array([g(x) for x in t])
-    out = []
-    for i in np.nonzero(np.sign(d[:-1]) * np.sign(d[1:]) < 0)[0]:
-        v = brentq(g, t[i], t[i + 1], xtol=1e-12)
-        out.append((v, float(fa(v))))
-    return out
-
-
 def maximum(b):
     """(v, e) of the largest e of a branch, refined by the parabola through its neighbours."""
     i = int(np.argmax(b["e"]))
@@ -461,7 +409,7 @@ def main(argv=None):
 
     # 3. the (v, c0) plane: sweeps of the three branches
     print("sweeps ...", flush=True)
-    S = {shape: sweep(out, a.workers, shape, a.quick) for shape in ("prolate", "oblate", "stomatocyte")}
+    S, _ = sweep(out, a.workers, a.quick)
     sweep_sto = []      # D^sto from the sweep's stomatocytes (nested spheres at v = 0.56), a check
     for c0 in sorted(S["prolate"]):
         pro, obl = first_branch(S["prolate"][c0]), first_branch(S["oblate"].get(c0, []))
