@@ -64,16 +64,51 @@ def critical_mode(sol: Solution) -> Mode:
 def _antisymmetry(prob, d: np.ndarray) -> float:
     """|d_N - d_S| / |d_N + d_S| over the pole heights and the per-interval variables, half N's
     interval i against half S's interval i (both counted from their own pole)."""
-    vs, N, d_ = prob.var_slices, prob.structure.intervals, prob.structure.degree
     if prob.m != prob.n:            # an odd N: the halves differ by an interval
         return float("nan")
-    a, b = [d[vs["y_pole"]][:1]], [d[vs["y_pole"]][1:]]
+    a, b = _halves(prob)
+    return float(np.linalg.norm(d[a] - d[b]) / max(np.linalg.norm(d[a] + d[b]), 1e-300))
+
+
+def _halves(prob):
+    """(a, b): the variable indices of half N and of half S paired entry by entry (the pole
+    heights, then interval i of each half, counted from its own pole), as in _antisymmetry."""
+    vs, N, d_ = prob.var_slices, prob.structure.intervals, prob.structure.degree
+    if prob.m != prob.n:
+        raise ValueError("an odd number of intervals: the halves differ by an interval")
+    a, b = [np.array([vs["y_pole"].start])], [np.array([vs["y_pole"].start + 1])]
     for key, cols in (("ds", 1), ("x", d_), ("y", d_), ("psi", d_)):
-        M = d[vs[key]].reshape(N, cols, order="F")
-        a.append(M[:prob.m].ravel())
-        b.append(M[prob.m:].ravel())
-    a, b = np.concatenate(a), np.concatenate(b)
-    return float(np.linalg.norm(a - b) / max(np.linalg.norm(a + b), 1e-300))
+        idx = np.arange(vs[key].start, vs[key].stop).reshape(N, cols, order="F")
+        a.append(idx[:prob.m].ravel())
+        b.append(idx[prob.m:].ravel())
+    return np.concatenate(a), np.concatenate(b)
+
+
+def softest_modes(sol: Solution, k: int = 3) -> dict:
+    """{"symmetric": ..., "antisymmetric": ...}: the k smallest eigenvalues of the reduced Hessian
+    Z^T H Z (H the Lagrangian's Hessian, Z an orthonormal basis of the constraints' null space)
+    restricted to up-down symmetric (d_N = d_S) and antisymmetric (d_N = -d_S) perturbations of an
+    up-down symmetric solution, times the number of intervals (in the raw variables the eigenvalues
+    fall like 1/N; N times them converges with the mesh). A negative one is an unstable mode of
+    that symmetry; the antisymmetric one passing through zero is a pear's (or a stomatocyte's)
+    pitchfork, the symmetric one a fold of the branch itself. Dense: for checks, not for walks."""
+    import scipy.linalg as sla
+    from ..transcription.kkt import hessian_and_jacobian
+    prob = problem_for(sol.structure)
+    H, J = hessian_and_jacobian(prob, sol.w, sol.lam_g, sol.p)
+    a, b = _halves(prob)
+    free = prob.lbx != prob.ubx
+    keep = free[a] & free[b]        # a pair with a fixed member (the matching node's gauge) stays put
+    cols = np.arange(a.size)[keep]
+    out = {}
+    for name, sign in (("symmetric", 1.0), ("antisymmetric", -1.0)):
+        B = np.zeros((sol.w.size, cols.size))
+        B[a[keep], np.arange(cols.size)] = 1.0 / np.sqrt(2.0)
+        B[b[keep], np.arange(cols.size)] = sign / np.sqrt(2.0)
+        Z = sla.null_space(J @ B, rcond=1e-10)
+        R = Z.T @ (B.T @ H @ B) @ Z
+        out[name] = np.linalg.eigvalsh(0.5 * (R + R.T))[:k] * sol.structure.intervals
+    return out
 
 
 @dataclass(frozen=True)

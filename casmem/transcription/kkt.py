@@ -16,6 +16,14 @@ def kkt_matrix(prob: Problem, w: np.ndarray, lam_g: np.ndarray, p: np.ndarray):
     (H: Hessian of the Lagrangian f + lam_g.g, J: constraint Jacobian), as a scipy sparse
     matrix, and the number of those variables."""
     import scipy.sparse as sp
+    H, J = (sp.csc_matrix(m) for m in _hessian_jacobian(prob, w, lam_g, p))
+    free = prob.lbx != prob.ubx
+    Hf, Jf = H[free][:, free], J[:, free]
+    return sp.bmat([[Hf, Jf.T], [Jf, None]], format="csc"), Hf.shape[0]
+
+
+def _hessian_jacobian(prob: Problem, w, lam_g, p):
+    """(H, J) over all the variables, scipy sparse."""
     fn = _FUNCTIONS.get(prob)
     if fn is None:
         nlp = prob.nlp
@@ -23,7 +31,10 @@ def kkt_matrix(prob: Problem, w: np.ndarray, lam_g: np.ndarray, p: np.ndarray):
         hess = ca.hessian(nlp["f"] + ca.dot(lam, nlp["g"]), nlp["x"])[0]
         fn = _FUNCTIONS[prob] = ca.Function("kkt", [nlp["x"], lam, nlp["p"]],
                                                 [hess, ca.jacobian(nlp["g"], nlp["x"])])
-    H, J = (sp.csc_matrix(m.sparse()) for m in fn(w, lam_g, p))
-    free = prob.lbx != prob.ubx
-    Hf, Jf = H[free][:, free], J[:, free]
-    return sp.bmat([[Hf, Jf.T], [Jf, None]], format="csc"), Hf.shape[0]
+    return tuple(m.sparse() for m in fn(w, lam_g, p))
+
+
+def hessian_and_jacobian(prob: Problem, w: np.ndarray, lam_g: np.ndarray, p: np.ndarray):
+    """(H, J) as dense arrays over all the variables (fixed ones included): the Hessian of the
+    Lagrangian f + lam_g.g and the constraint Jacobian at (w, lam_g)."""
+    return tuple(m.toarray() for m in _hessian_jacobian(prob, w, lam_g, p))
