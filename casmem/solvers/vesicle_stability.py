@@ -97,6 +97,8 @@ def softest_modes(sol: Solution, k: int = 3) -> dict:
     prob = problem_for(sol.structure)
     H, J = hessian_and_jacobian(prob, sol.w, sol.lam_g, sol.p)
     a, b = _halves(prob)
+    if np.linalg.norm(sol.w[a] - sol.w[b]) > 1e-6 * np.linalg.norm(sol.w[a] + sol.w[b]):
+        raise ValueError("softest_modes needs an up-down symmetric solution (its halves equal in their own frames)")
     free = prob.lbx != prob.ubx
     keep = free[a] & free[b]        # a pair with a fixed member (the matching node's gauge) stays put
     cols = np.arange(a.size)[keep]
