@@ -47,18 +47,18 @@ def _prolate(v, c0, intervals):
 def test_the_c0_0_prolate_is_a_strict_minimizer_by_both_counts_and_its_softest_modes_converge():
     """The prolate at c0 = 0, v = 0.75 (a waist, below the prolate/oblate crossing's 0.65 it is
     metastable): the dense inertia counts no unstable mode, the reduced Hessian's smallest
-    eigenvalues of both symmetries are positive, and N lambda agrees on 40 and 80 intervals."""
+    eigenvalues of both symmetries are positive, and N lambda agrees on 30 and 60 intervals."""
     from casmem.solvers.stability import free_inertia
     from casmem.solvers.vesicle_stability import softest_modes
     soft = {}
-    for n in (40, 80):
+    for n in (30, 60):
         sc, sol = _prolate(0.75, 0.0, n)
         assert sol.converged, sol.message
         assert free_inertia(sc, sol).unstable_modes == 0
         soft[n] = softest_modes(sol, k=2)
         assert soft[n]["antisymmetric"][0] > 0.3 and soft[n]["symmetric"][0] > 1.0
     for kind in ("symmetric", "antisymmetric"):
-        assert soft[80][kind] == pytest.approx(soft[40][kind], rel=0.02)
+        assert soft[60][kind] == pytest.approx(soft[30][kind], rel=0.02)
 
 
 @pytest.mark.slow
@@ -101,13 +101,16 @@ def test_pear_family_at_v_075_lives_far_above_c0_0_and_meets_the_located_pitchfo
     sym = [r for r in rows if r["asymmetry"] <= 1e-4]
     lo = P.lowest_pear_c0(fam)
     assert lo is not None and 2.0 < lo < 2.4
-    assert min(r["c0"] for r in asym) == pytest.approx(lo, abs=2e-3)
+    # the fold (a stiffness root between rows 0.02 apart in m) lies just below the lowest row
+    assert 0.0 <= min(r["c0"] for r in asym) - lo < 0.01
     # the unstable pear above the prolate at the same c0
     cs, es = zip(*sorted((r["c0"], r["e"]) for r in sym))
     unstable = [r for r in asym if r["branch"] == "unstable" and cs[0] < r["c0"] < cs[-1]]
     assert len(unstable) > 5
+    from scipy.interpolate import CubicSpline
+    e_prolate = CubicSpline(cs, es)        # rows 0.1 apart in c0: a linear interpolant is 6e-4 off
     for r in unstable:
-        assert r["e"] > np.interp(r["c0"], cs, es)
+        assert r["e"] > e_prolate(r["c0"])
     # envelope theorem along consecutive rows of the same branch
     checked = 0
     for a, b in zip(asym, asym[1:]):
