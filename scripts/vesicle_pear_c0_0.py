@@ -49,6 +49,8 @@ MODE_MESHES = (60, 120)     # the dense inertia and softest modes (N lambda agre
 # (v, the c0 of a stable pear there, from the pear start shape): the pear families traced in c0
 PEAR_STARTS = ((0.72, 2.6), (0.75, 2.4), (0.80, 2.8), (0.85, 3.1), (0.90, 3.3))
 TRACE_INTERVALS = 160
+# further v at which prolate-1 is walked up in c0 from 0 to its first loss of stability (no trace)
+MORE_PITCHFORK_V = (0.5, 0.6, 0.65, 0.69, 0.95)
 C_OF = lambda c0: c0 / (2.0 * R0)       # membrane.spontaneous_curvature (1/nm) of c0 = 2 C R0
 
 
@@ -97,6 +99,15 @@ def loss_of_stability(shape, intervals, key=V, step=-0.01, limit=V_MIN, v=0.99, 
     return {"shape": shape, "intervals": intervals, "key": key, "value": L.value, "e": r["energy_reduced"],
             "antisymmetry": L.mode.antisymmetry, "bracket": list(L.bracket), "solves": L.solves,
             "seconds": time.perf_counter() - t0}
+
+
+def first_loss_in_c0(v, intervals, c0_max=10.0):
+    """pitchfork_in_c0, or what stopped it (no saddle up to c0_max, a failed step)."""
+    t0 = time.perf_counter()
+    try:
+        return pitchfork_in_c0(v, intervals, c0_max)
+    except ValueError as exc:
+        return {"v": v, "intervals": intervals, "none": str(exc), "seconds": time.perf_counter() - t0}
 
 
 def pitchfork_in_c0(v, intervals, c0_max=8.0):
@@ -201,6 +212,11 @@ def table(res) -> str:
         e0 = f"{p0[0]['e at c0 = 0']:.5f}" if p0 else "-"
         L.append(f"| {f['v']} | {f['start c0']} | {'-' if lo is None else f'{lo:.5f}'} | {e_lo:.5f} | {hi:.5f} | "
                  f"{pf or '-'} | {e0} | {f['seconds']:.0f} |")
+    L += ["", "## prolate-1 walked up in c0 at further v", "", "| v | intervals | c0* | e | antisymmetry | s |",
+          "|---|---|---|---|---|---|"]
+    for p in res.get("more pitchforks", []):
+        what = (f"{p['c0']:.7f} | {p['e']:.5f} | {p['antisymmetry']:.1e}" if "c0" in p else f"{p['none']} | - | -")
+        L.append(f"| {p['v']} | {p['intervals']} | {what} | {p['seconds']:.1f} |")
     L += ["", "## Two spheres at c0 = 0", "", "| v | r1 | r2 | L^pear c0 = 1/r1 + 1/r2 | e (c0 = 0) |",
           "|---|---|---|---|---|"]
     for t in res["two spheres"]:
@@ -285,6 +301,7 @@ def main(argv=None):
     part("walks", lambda: [walked_down("prolate", n)[0] for n in MODE_MESHES])
     part("families", lambda: [pear_family(v, c0) for v, c0 in PEAR_STARTS])
     part("pitchforks", lambda: [pitchfork_in_c0(v, n) for v, _ in PEAR_STARTS for n in meshes])
+    part("more pitchforks", lambda: [first_loss_in_c0(v, n) for v in MORE_PITCHFORK_V for n in meshes])
     if not a.skip_branches:
         part("branches", shipped_branches)
     (out / "table.md").write_text(table(res))
