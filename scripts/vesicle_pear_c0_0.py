@@ -261,16 +261,21 @@ def figure(res, path):
         lo = lowest_pear_c0(f)
         if lo is not None:
             b.plot([f["v"]], [lo], "C3v", ms=8)
-    for p in res["pitchforks"]:
+    for p in res["pitchforks"] + [p for p in res.get("more pitchforks", []) if "c0" in p]:
         b.plot([p["v"]], [p["c0"]], "ks", mfc="none", ms=8)
+    for p in res["pitchforks"] + res.get("more pitchforks", []):     # the prolate stable from c0 = 0 up
+        top = p.get("c0", 10.0 if "no saddle" in p.get("none", "") else None)
+        if top is not None:
+            b.plot([p["v"]] * 2, [0.0, top], "C0-", lw=0.8, alpha=0.5)
     vl = np.linspace(cf.SYMMETRIC_LIMIT_V + 1e-6, 0.95, 80)
     b.plot(vl, cf.limit_line(vl), "k-", lw=1, label="L^pear (1/r1 + 1/r2 = c0)")
     b.axhline(0.0, color="C0", lw=2, label="c0 = 0")
     b.plot([], [], "C3.", label="traced pears (asymmetric rows)")
     b.plot([], [], "C3v", label="lowest c0 of the pear family (its fold)")
     b.plot([], [], "ks", mfc="none", label="prolate-1's pitchfork (stability_loss in c0)")
+    b.plot([], [], "C0-", lw=0.8, alpha=0.5, label="prolate stable from c0 = 0 (walked up in c0)")
     b.set(xlabel="reduced volume v", ylabel="c0 = 2 C R0", title="where pears exist at fixed v",
-          ylim=(-0.3, 7.5), xlim=(0.5, 1.0))
+          ylim=(-0.3, 10.3), xlim=(0.45, 1.0))
     b.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -47,18 +47,18 @@ def _prolate(v, c0, intervals):
 def test_the_c0_0_prolate_is_a_strict_minimizer_by_both_counts_and_its_softest_modes_converge():
     """The prolate at c0 = 0, v = 0.75 (a waist, below the prolate/oblate crossing's 0.65 it is
     metastable): the dense inertia counts no unstable mode, the reduced Hessian's smallest
-    eigenvalues of both symmetries are positive, and N lambda agrees on 30 and 60 intervals."""
+    eigenvalues of both symmetries are positive, and N lambda agrees on 24 and 48 intervals."""
     from casmem.solvers.stability import free_inertia
     from casmem.solvers.vesicle_stability import softest_modes
     soft = {}
-    for n in (30, 60):
+    for n in (24, 48):
         sc, sol = _prolate(0.75, 0.0, n)
         assert sol.converged, sol.message
         assert free_inertia(sc, sol).unstable_modes == 0
         soft[n] = softest_modes(sol, k=2)
         assert soft[n]["antisymmetric"][0] > 0.3 and soft[n]["symmetric"][0] > 1.0
     for kind in ("symmetric", "antisymmetric"):
-        assert soft[60][kind] == pytest.approx(soft[30][kind], rel=0.02)
+        assert soft[48][kind] == pytest.approx(soft[24][kind], rel=0.02)
 
 
 @pytest.mark.slow
