@@ -14,7 +14,8 @@ Phys. Rev. A 44, 1182 (1991))? docs/vesicles.md, "The pear branch at c0 = 0":
    towards 0 (scan.method trace in membrane.spontaneous_curvature, the area difference held):
    its lowest c0 (the fold: M^pear at that v), the unstable pear back up to prolate-1, then the
    prolate down to c0 = 0. Beside it, prolate-1 at that v walked up in c0 from 0 to its loss of
-   stability (stability_loss in c0): the pitchfork the unstable pear ends on.
+   stability (stability_loss in c0): the pitchfork the unstable pear ends on; the same walk at
+   MORE_PITCHFORK_V (no trace).
 3. The two-sphere limit at c0 = 0 (casmem.verify.closed_forms): no outside-bud limit shape
    (1/r1 + 1/r2 = c0 has no positive radii below c0 = 2 sqrt 2); two spheres have e = 2.
 4. e(v) at c0 = 0 from the shipped configs (vesicle-prolate, -oblate, -stomatocyte).
