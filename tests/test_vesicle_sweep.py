@@ -159,9 +159,11 @@ def test_pairs_without_a_crossing_are_rows_with_their_status():
     out = transition_lines(recs, lambda r: data[r["branch"]])
     st = {r["pair"]: r["status"] for r in out}       # (a failed case's rows count: q's)
     assert len(out) == 10 and st["p/q"] == "crossing" and st["p/same"] == "same branch"
-    assert st["q/same"] == "crossing" and st["p/high"] == "no common range"
+    assert st["q/same"] == "repeated" and st["p/high"] == "no common range"    # (p/q's crossing again)
+    pq, qs = (next(r for r in out if r["pair"] == k) for k in ("p/q", "q/same"))
+    assert qs["v"] == pytest.approx(pq["v"], abs=1e-6) and qs["lowest"] is None
     assert all(st[f"{x}/failed"] == "missing" for x in ("p", "q", "same", "high"))
-    assert all(r["v"] is None for r in out if r["status"] != "crossing")
+    assert all(r["v"] is None for r in out if r["status"] not in ("crossing", "repeated"))
     assert {r["c0"] for r in out} == {0.0}
 
 
@@ -244,3 +246,32 @@ def test_a_fold_line_sweep_meets_a_separate_trace_and_is_reused(tmp_path):
     again = sw.run_sweep(cfg, out, plots=False, log=log.append)
     assert again.computed == 0 and again.fold_lines[0]["seconds"] == row["seconds"]
     assert any("fold lines: 1 traced branch(es), 1 done earlier" in s for s in log)
+
+
+def test_vesicle_cases_are_classified_as_walks_not_buds():
+    """A vesicle's case is no bud on a patch (closed / snapthrough / open): continued, turned (a
+    traced fold), jumped (a bracketed one), budded (the neck stop), ended (the branch could not
+    be followed to the last value; its rows kept), failed (nothing converged)."""
+    from casmem.sweeps.classify import VESICLE_CLASSES, counts, summarize
+    from casmem.solvers.outcomes import Stop, StopReason
+
+    def row(v, msg="converged"):
+        return {"coat_area_nm2": "", "scan_value": v, "neck_radius_nm": "", "tip_curvature_per_nm": 0.01,
+                "tip_height_nm": 100.0, "energy_total_kBT": 1.0, "message": msg}
+    rows = [row(0.9), row(0.8), row(0.7)]
+    cls = lambda conv, folds=(), stop=None: summarize(rows, conv, list(folds), stop, 0.0,     # noqa: E731
+                                                      vesicle=True)["classification"]
+    traced = {"kind": "traced", "value": 0.8, "turn": "maximum"}
+    bracketed = {"kind": "bisection", "value": 0.75, "value_last_on_branch": 0.8, "value_first_after_jump": 0.7,
+                 "tip_curvature_before_per_nm": 0.01, "tip_curvature_after_per_nm": -0.01}
+    assert cls([True] * 3) == "continued"
+    assert cls([True] * 3, [traced]) == "turned"
+    assert cls([True] * 3, [bracketed]) == "jumped"
+    assert cls([True] * 3, stop=Stop(StopReason.NECK, "neck below 2 nm at 0.7")) == "budded"
+    assert cls([True, True, False]) == "ended"
+    assert cls([True] * 3, [traced], Stop(StopReason.STALLED, "cannot be continued")) == "ended"
+    assert cls([False] * 3) == "failed"
+    got = summarize([], [], [], Stop(StopReason.NO_START, "no solution from the stomatocyte start shape"), 0.0,
+                    vesicle=True)
+    assert got["classification"] == "failed" and "stomatocyte start shape" in got["reason"]
+    assert list(counts([{"classification": "ended"}, {"classification": "failed"}])) == list(VESICLE_CLASSES)

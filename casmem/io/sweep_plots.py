@@ -423,10 +423,12 @@ def branches(out: Path, cfg: dict, runs: list, lines: list, fold_rows: list, col
             if b is not None:
                 ax.plot(b["v"], b["e"], "-", color=col, lw=1.5, label=r.get("branch") or "case")
         xs = [x for x in lines if tuple((x.get("axes") or {}).items()) == key and x["status"] == "crossing"]
-        for k, x in enumerate(sorted(xs, key=lambda x: x["v"])):
+        for x in xs:
             ax.plot(x["v"], x["e"], "ko", ms=4, mfc="k" if x.get("lowest") else "w")
-            ax.annotate(x["pair"], (x["v"], x["e"]), textcoords="offset points", xytext=(4, 4 + 9 * (k % 3)),
-                        fontsize=6)
+        # (only the transitions of the lowest branch named: metastable crossings crowd them)
+        for k, x in enumerate(sorted((x for x in xs if x.get("lowest")), key=lambda x: x["v"])):
+            ax.annotate(x["pair"], (x["v"], x["e"]), textcoords="offset points",
+                        xytext=(5, 6) if k % 2 == 0 else (5, -12), fontsize=6)
         c0 = next((_c0(rows) for _, rows, _ in members if math.isfinite(_c0(rows))), math.nan)
         ax.set_title(", ".join(f"{k} {number(v)}" for k, v in key) + (f" (c0 = {c0:.4g})" if math.isfinite(c0) else ""),
                      fontsize=8)

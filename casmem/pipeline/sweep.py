@@ -148,7 +148,7 @@ def _solve_case(case: Case, folder) -> dict:
         raise OSError(run.message)
     c0 = case.cfg["coat"]["spontaneous_curvature"] if case.axes else case.c0    # (a sweep.x grid: the config's)
     out = summarize(run.rows, [e.success for e in run.equilibria], [f.as_dict() for f in run.folds], run.stop,
-                    c0, run.barriers)
+                    c0, run.barriers, vesicle=case.cfg.get("geometry") == "vesicle")
     out["ipopt_seconds"] = float(sum(e.seconds for e in run.equilibria))
     return out
 

@@ -31,6 +31,15 @@ SIGNIFICANT_JUMP = 0.05
 # Away from the transition band the classification must follow Ves = 1.
 VES_BAND = (0.5, 2.0)
 CLASSES = ("closed", "snapthrough", "open", "failed")
+# a vesicle's case (geometry: vesicle) is no bud on a patch; its walk in v or c0:
+# - continued: reached the scan's last value on one branch;
+# - turned: a traced fold (scan.method: trace), the rows go on along the same branch through it;
+# - jumped: a fold only bracketed, the rows after it lie on another branch;
+# - budded: the neck stop fired (a neck below scan.stop_when.neck_radius_below);
+# - ended: the branch could not be followed to the last value (it loses its stability there,
+#   or ends): its converged rows are kept;
+# - failed: nothing converged.
+VESICLE_CLASSES = ("continued", "turned", "jumped", "budded", "ended", "failed")
 
 
 def _num(v):
@@ -67,9 +76,10 @@ def _jump(f: dict):
 
 
 def summarize(rows: list[dict], converged: list[bool], folds: list[dict], stop: Optional[Stop], c0: float,
-              barriers: Optional[list] = None) -> dict:
+              barriers: Optional[list] = None, vesicle: bool = False) -> dict:
     """Classification and summary from a finished continuation (its summary rows, folds as
-    dicts, its Stop (None: it ran to the end), the barriers of its traced bistable range)."""
+    dicts, its Stop (None: it ran to the end), the barriers of its traced bistable range);
+    `vesicle`: a closed vesicle's case (VESICLE_CLASSES)."""
     stopped_by = "" if stop is None else stop.message
     ok = [r for r, c in zip(rows, converged) if c]
     pair = bistable(folds)
@@ -84,7 +94,8 @@ def summarize(rows: list[dict], converged: list[bool], folds: list[dict], stop: 
         out["bistable"] = _bistable_summary(*pair, barriers)
     if ok:
         out["final"], out["tip_curvature_path"] = _final(ok[-1]), _tip_curvature_path(ok)
-    cls, reason = _classify(rows, converged, ok, folds, stop, pair, out.get("final"))
+    cls, reason = (_classify_vesicle(rows, converged, ok, folds, stop) if vesicle else
+                   _classify(rows, converged, ok, folds, stop, pair, out.get("final")))
     if cls == "failed":
         out["status"] = "failed"
         out["error"] = reason
@@ -163,8 +174,7 @@ def _classify(rows, converged, ok, folds, stop: Optional[Stop], pair, final: Opt
     closed = stop is not None and stop.reason is StopReason.NECK
     then = "; then the neck closed" if closed else "; the neck did not close"
     if not ok:
-        msg = rows[0]["message"] if rows else "no steps"
-        return "failed", f"no step converged: {msg}"
+        return "failed", _nothing_converged(rows, stopped_by)
     if stop is not None and stop.reason is StopReason.FAILURES:
         return "failed", (f"{stopped_by}: {rows[-1]['message']}; try more scan.steps, "
                           "solver.max_halvings or solver.max_iter")
@@ -184,6 +194,36 @@ def _classify(rows, converged, ok, folds, stop: Optional[Stop], pair, final: Opt
             reason += f" (an Omega bud, neck {neck:.3g} nm, not closed to the threshold)"
         return "open", reason
     return "failed", f"the scan's last value did not converge: {rows[-1]['message']}"
+
+
+def _nothing_converged(rows, stopped_by: str) -> str:
+    msg = rows[0]["message"] if rows else (stopped_by or "the first solve did not converge")
+    return f"no step converged: {msg}"
+
+
+def _classify_vesicle(rows, converged, ok, folds, stop: Optional[Stop]):
+    """(class, reason) of a vesicle's case (VESICLE_CLASSES)."""
+    stopped_by = "" if stop is None else stop.message
+    if not ok:
+        return "failed", _nothing_converged(rows, stopped_by)
+    if stop is not None and stop.reason is StopReason.NECK:
+        return "budded", stopped_by
+    last = f"{len(ok)} of {len(rows)} rows converged"
+    short = stop is not None and stop.reason in (StopReason.FAILURES, StopReason.STALLED, StopReason.MAX_POINTS)
+    if short or not converged[-1]:
+        bad = next((r["message"] for r, c in zip(reversed(rows), reversed(converged)) if not c), "")
+        why = "; ".join(w for w in (stopped_by, bad) if w)
+        return "ended", f"the branch could not be followed to the scan's last value ({last}): {why}"
+    traced = [f for f in folds if f.get("kind") == "traced"]
+    if traced:
+        return "turned", (f"{len(traced)} traced fold(s), first at {_num(traced[0].get('value'))}; the rows follow the "
+                          f"branch through it ({last})")
+    if folds:
+        f = folds[0]
+        at = lambda k: "?" if _num(f.get(k)) is None else f"{_num(f.get(k)):.6g}"    # noqa: E731
+        return "jumped", (f"a fold between {at('value_last_on_branch')} and {at('value_first_after_jump')}: "
+                          f"the rows after it lie on another branch ({last})")
+    return "continued", f"the scan reached its last value on one branch ({last})"
 
 
 def _traced_reason(fo: dict, fc: dict, closed: bool, then: str) -> str:
@@ -221,6 +261,9 @@ def ves_check(recs: list, band=VES_BAND) -> dict:
 
 
 def counts(recs) -> dict:
-    return {c: sum(r["classification"] == c for r in recs) for c in CLASSES}
+    """{class: number of cases}: the patch's CLASSES, or a vesicle sweep's VESICLE_CLASSES."""
+    seen = {r["classification"] for r in recs}
+    classes = VESICLE_CLASSES if seen - set(CLASSES) else CLASSES
+    return {c: sum(r["classification"] == c for r in recs) for c in classes}
 
 

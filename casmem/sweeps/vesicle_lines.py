@@ -29,6 +29,8 @@ STATUSES = {
     "no common range": "the two branches' ranges of v do not overlap",
     "same branch": f"the two runs' energies agree to {SAME_TOL:g} in e over their common range: one branch",
     "missing": "a case has fewer than 4 converged rows before its first jump (or none: it failed)",
+    "repeated": "a crossing with a run that is another run's branch at these axis values (same branch): that "
+                "run's crossing again (v and e kept; not drawn)",
 }
 
 
@@ -167,10 +169,13 @@ def transition_lines(recs: list, rows_of: Callable[[dict], list]) -> list:
 
 def _same_branch_notes(rows: list) -> None:
     """A crossing with a run that is an earlier run's branch ("same branch" at these axis values)
-    says so: it repeats the earlier one's crossing."""
+    repeats the earlier one's crossing: status "repeated", not a transition of its own (the
+    nested spheres of c0 = 0.5 relax to the oblate; their crossing with the prolate is D^{pro/obl},
+    not a D^{pro/sto})."""
     same = [(r["branch_a"], r["branch_b"]) for r in rows if r["status"] == "same branch"]
     for r in rows:
         for x, y in same:           # (y: the later label, the run that landed on x's branch)
             if r["status"] == "crossing" and y in (r["branch_a"], r["branch_b"]) and x not in \
                     (r["branch_a"], r["branch_b"]):
+                r["status"], r["lowest"] = "repeated", None
                 r["note"] = "; ".join(filter(None, [r["note"], f"{y} is on {x}'s branch here"]))
