@@ -37,11 +37,17 @@ def plot_sweep(out, cfg: dict, recs: list, cusps: Optional[list] = None, log=Non
         from .cusps import load_cusps
         cusps = load_cusps(out)
     sub = sweep_subtitle(cfg, recs)
+    return _drawn((("phase_diagram.png", phase_diagram), ("cusp.png", cusp)), (out, cfg, recs, sub, cusps), log)
+
+
+def _drawn(figures, args: tuple, log) -> "PlotList":
+    """Each (name, draw) of figures drawn with args; the paths made, a failure noted (OSError
+    raised: a full disk is the sweep's to report)."""
     made = PlotList()
-    for name, draw in (("phase_diagram.png", phase_diagram), ("cusp.png", cusp)):
+    for name, draw in figures:
         try:
             with quiet():
-                p = draw(out, cfg, recs, sub, cusps)
+                p = draw(*args)
         except OSError:
             raise
         except Exception as exc:      # the sweep's tables are written: a figure's failure is only noted
@@ -280,9 +286,8 @@ def plot_vesicle_sweep(out, cfg: dict, recs: list, lines: list, fold_rows: list,
     sweep axis) and branches.png (e against v at each axis value, one colour per branch).
     `rows_of(record)`: a case's summary rows. A figure that fails is listed in `.failed`."""
     out = Path(out)
-    made = PlotList()
     if not recs:
-        return made
+        return PlotList()
     from ..sweeps.vesicle_lines import first_branch
     runs = [(r, rows_of(r)) for r in recs]
     runs = [(r, rows, first_branch(rows)) for r, rows in runs]
@@ -291,20 +296,7 @@ def plot_vesicle_sweep(out, cfg: dict, recs: list, lines: list, fold_rows: list,
     sub = vesicle_subtitle(cfg, recs)
     c0_axis = "membrane.spontaneous_curvature" in [cfg["sweep"][a]["key"] for a in ("x", "y")]
     figures = ((("phase_diagram.png", vesicle_diagram),) if c0_axis else ()) + (("branches.png", branches),)
-    for name, draw in figures:
-        try:
-            with quiet():
-                p = draw(out, cfg, runs, lines, fold_rows, colors, sub)
-        except OSError:
-            raise
-        except Exception as exc:      # the sweep's tables are written: a figure's failure is only noted
-            made.failed.append(failure(name, exc))
-            if log is not None:
-                log(f"casmem sweep: plot failed: {made.failed[-1]}")
-            continue
-        if p is not None:
-            made.append(p)
-    return made
+    return _drawn(figures, (out, cfg, runs, lines, fold_rows, colors, sub), log)
 
 
 def vesicle_subtitle(cfg: dict, recs: list) -> str:
