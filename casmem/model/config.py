@@ -124,6 +124,7 @@ SCHEMA: dict[str, Key] = {
     "vesicle.reduced_volume": Key(float, 0.9, 0.0, 1.0, open_lo=True, open_hi=True, doc="v = 3 V / (4 pi R0^3), the enclosed volume over the sphere's of the same area (1: the sphere itself, whose tension and pressure are not determined)"),
     "vesicle.reduced_area_difference": Key(float, None, 0.0, 10.0, open_lo=True, nullable=True, doc="m = int H dA / (4 pi R0) (1 for a sphere) prescribed: the bilayer-coupling model, its multiplier reported; null: the spontaneous-curvature model"),
     "vesicle.start_shape": Key(str, "prolate", choices=("prolate", "oblate", "pear", "stomatocyte"), doc="the shape a vesicle's first solve starts from (the branch it lands on): a spheroid of the reduced volume, or two spheres on a narrow neck (pear: the bud outside; stomatocyte: inside), their radii those of the budding limit shape"),
+    "vesicle.symmetric": Key(bool, False, doc="true: hold the vesicle up-down symmetric (its two halves mirror images: the NLP's symmetry rows, casmem.transcription.vesicle), which excludes the antisymmetric (pear) modes, so an up-down symmetric branch (prolate-1 below C1^pear, through its fold M^pro onto prolate-2) is a constrained minimizer where it is a saddle of the free problem; needs an even mesh.intervals, an up-down symmetric start shape (prolate, oblate) and no coat; false: no symmetry rows"),
     "load.type": Key(str, None, choices=LOAD_TYPES, nullable=True, doc="null: no load (casmem.model.loads)"),
     "load.control": Key(str, "displacement", choices=("displacement", "tip_depth", "tip_curvature"), doc="what load.value prescribes"),
     "load.value": Key(float, 0.0, doc="nm for displacement/tip_depth, 1/nm for tip_curvature"),
@@ -185,7 +186,7 @@ TOP_LEVEL = ("name", "geometry")
 SECTIONS = ("membrane", "coat", "vesicle", "load", "scan", "mesh", "solver", "output", "sweep")
 PATCH_ONLY = ("membrane.tension", "membrane.pressure", "membrane.patch_radius", "membrane.edge_condition")
 VESICLE_ONLY = ("membrane.spontaneous_curvature", "vesicle.area", "vesicle.reduced_volume",
-                "vesicle.reduced_area_difference", "vesicle.start_shape", "sweep.branches")
+                "vesicle.reduced_area_difference", "vesicle.start_shape", "vesicle.symmetric", "sweep.branches")
 _NUMERIC = tuple(k for k, v in SCHEMA.items()
                  if v.kind is float and not k.startswith(("scan.", "solver.", "mesh.", "sweep.")))
 SCANNABLE = tuple(k for k in _NUMERIC if k not in VESICLE_ONLY)          # a patch's
@@ -573,9 +574,31 @@ def _vesicle_cross_check(c: dict) -> None:
             raise ConfigError(f"{key}: set, but the vesicle has no coat (coat.area 0), so it would be ignored: "
                               "give coat.area (the domain whose edge and profile it acts on; membrane."
                               "gaussian_modulus is the membrane's, 4 pi kbar on a closed surface)")
+    if c["vesicle.symmetric"]:
+        _check_symmetric(c, par)
     methods.validate(c)                 # the rules of the scan method (casmem.model.methods; geometry-aware)
     if par == "vesicle.reduced_area_difference" and c["vesicle.reduced_area_difference"] is None:
         c["vesicle.reduced_area_difference"] = c["scan.start"]      # the bilayer-coupling model, scanned
+
+
+SYMMETRIC_SHAPES = ("prolate", "oblate")     # the up-down symmetric start shapes (vesicle.symmetric)
+
+
+def _check_symmetric(c: dict, par) -> None:
+    """vesicle.symmetric pairs half N's interval i with half S's interval i (each from its own
+    pole): an even number of intervals, a start shape that is its own mirror image, and no coat
+    (it sits on the first pole)."""
+    n = c["mesh.intervals"]
+    if n is not None and n % 2:
+        raise ConfigError(f"mesh.intervals: vesicle.symmetric pairs the two halves' intervals, so it needs an "
+                          f"even number of intervals, got {n}")
+    if c["vesicle.start_shape"] not in SYMMETRIC_SHAPES:
+        raise ConfigError(f"vesicle.start_shape: {c['vesicle.start_shape']} is not up-down symmetric (its bud is "
+                          f"on one side), so vesicle.symmetric: true cannot hold it; use one of "
+                          f"{', '.join(SYMMETRIC_SHAPES)}, or vesicle.symmetric: false")
+    if c["coat.area"] > 0 or par == "coat.area":
+        raise ConfigError("coat.area: a coat sits on the first pole, so the vesicle is not up-down symmetric; "
+                          "vesicle.symmetric: true needs no coat (coat.area 0)")
 
 
 def collar_band(value) -> tuple[float, float]:

@@ -159,7 +159,8 @@ class Scene:
             coated = self.get("coat.area") > 0 or scan == "coat.area"
             return {"pressure": False, "rigidity": coated and rigidity, "load": self.get("load.type"),
                     "gaussian": coated and gaussian, "line_tension": coated and line_tension,
-                    "vesicle": True, "area_difference": self.get("vesicle.reduced_area_difference") is not None}
+                    "vesicle": True, "area_difference": self.get("vesicle.reduced_area_difference") is not None,
+                    "symmetric": bool(self.get("vesicle.symmetric"))}
         return {"pressure": pressure, "rigidity": rigidity, "load": self.get("load.type"),
                 "gaussian": gaussian, "line_tension": line_tension}
 

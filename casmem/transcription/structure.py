@@ -20,6 +20,7 @@ class Structure:
     line_tension: bool = False   # a line tension at the coat edge
     vesicle: bool = False        # a closed surface from pole to pole (casmem.transcription.vesicle)
     area_difference: bool = False   # a vesicle's int H dA prescribed (the bilayer-coupling model)
+    symmetric: bool = False      # a vesicle held up-down symmetric (the NLP's symmetry rows)
 
     def has(self, flag: Optional[str]) -> bool:
         """Whether a term or parameter that needs `flag` is present (None: always; "load": any load)."""

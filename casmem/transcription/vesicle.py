@@ -23,7 +23,9 @@ pole, rows m..N-1 half S from the second). Constraints, by name (`constraint_sli
 collocation_x, collocation_y, area (as the patch's), match (2), volume (V - V0 = 0, V0 = 2 v / 3
 in units of 2 pi R0^3), [area_difference: int h dalpha - 2 m = 0, the bilayer coupling],
 [load: a held displacement G - t = 0: the pole distance -(y_N0 + y_S0), or the reduced area
-difference m = int h dalpha / 2 (the tracer's handle, casmem.solvers.core.held)]. The cost is the
+difference m = int h dalpha / 2 (the tracer's handle, casmem.solvers.core.held)], [symmetry:
+psi_N = psi_S at every Radau point but the matching node, interval i of each half from its own
+pole, on mirrored nodes: vesicle.symmetric, which excludes the up-down antisymmetric modes]. The cost is the
 interval model's terms (casmem.model.energy.REGISTRY: k (h - c)^2, [the Gaussian modulus's step
 under the coat, (kbar_coat - kbar_bare) int S K dalpha], [the coat edge's line tension tau~ x at
 its node, picked by the same selector parameter as on the patch]); a vesicle has no edge, and
@@ -174,8 +176,26 @@ class VesicleProblem:
                 raise ValueError(f"the load {self.load.name} is not defined on a vesicle")
             f["G"] = f["D"] if self.load.region == "poles" else 0.5 * f["mh"]
             blocks.append(("load", f["G"] - self.symbol("load_target")))
+        if self.structure.symmetric:
+            blocks.append(("symmetry", self._symmetry_rows(PSI)))
         self.constraint_slices, self._ng = _slices([(name, g.numel()) for name, g in blocks])
         return ca.vertcat(*[g for _, g in blocks])
+
+    def _symmetry_rows(self, PSI):
+        """psi of half N's interval i minus psi of half S's interval i (each counted from its own
+        pole, so a mirror image has equal values) at every Radau point but the matching node:
+        vesicle.symmetric. psi alone: given it, each half's collocation and area rows fix its x, y,
+        ds and pole height (on mirrored nodes, `mirrored_nodes`), so pairing those too would
+        repeat rows and make the KKT matrix singular; at the matching node the match rows
+        (x_N = x_S, psi_N + psi_S = pi) already pair it. A symmetric stationary point of the free
+        problem is one of this one with the same multipliers and these rows' zero (and the
+        converse: the principle of symmetric criticality), so the tension, the pressure and the
+        transfer are the free problem's."""
+        m, N, d = self.m, self.structure.intervals, self.structure.degree
+        if m != N - m:
+            raise ValueError(f"vesicle.symmetric needs an even number of intervals, got {N}")
+        rows = [PSI[i, j] - PSI[m + i, j] for j in range(d) for i in range(m) if (i, j) != (m - 1, d - 1)]
+        return ca.vertcat(*rows)
 
     def _bounds(self):
         """ds >= 0; Y = 0 at the matching node in both halves (the heights' gauge)."""
@@ -199,10 +219,14 @@ class VesicleProblem:
 
     def parameter_vector(self, dim, alpha_nodes, load_target: float = 0.0, band=(0.0, 0.0),
                          lam_edge: Optional[float] = None) -> np.ndarray:
-        return parameters.vector(self.structure, dim, alpha_nodes, load_target, band, 0.0)
+        return parameters.vector(self.structure, dim, self._nodes(alpha_nodes), load_target, band, 0.0)
 
     def parameter_vector_from(self, other, p: np.ndarray, alpha_nodes: np.ndarray) -> np.ndarray:
-        return parameters.transferred(p, other.param_slices, self.param_slices, self._np, alpha_nodes)
+        return parameters.transferred(p, other.param_slices, self.param_slices, self._np, self._nodes(alpha_nodes))
+
+    def _nodes(self, alpha_nodes):
+        """The nodes a parameter vector carries: mirrored (`mirrored_nodes`) when symmetric."""
+        return mirrored_nodes(alpha_nodes) if self.structure.symmetric else alpha_nodes
 
     def value(self, p: np.ndarray, name: str) -> float:
         return float(p[self.param_slices[name]][0])
@@ -464,6 +488,17 @@ def vesicle_nodes(mer: Meridian, intervals: int, total: float, alpha0: float = 0
     if np.any(np.diff(alpha) <= 0):
         raise ValueError("the vesicle mesh is not monotone")
     return alpha
+
+
+def mirrored_nodes(alpha: np.ndarray) -> np.ndarray:
+    """Nodes made their own mirror image, alpha_i + alpha_{N-i} = alpha_N, by averaging them with
+    their mirror (still increasing): the symmetry rows pair interval i of half N with interval i
+    of half S, which must then carry the same area (the monitor's nodes on a symmetric shape are
+    mirrored up to the interpolation's round-off)."""
+    alpha = np.asarray(alpha, float)
+    out = 0.5 * (alpha + (alpha[-1] - alpha[::-1]))
+    out[0], out[-1] = 0.0, alpha[-1]
+    return out
 
 
 def vesicle_drift(sol: Solution) -> float:
