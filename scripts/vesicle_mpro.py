@@ -98,7 +98,6 @@ def prolate2(c0: float, intervals: int, v0: float = 0.690, v1: float = 0.707, st
     sol = solver.solve(sc)
     if not sol.converged:
         raise RuntimeError(f"prolate-2 at v = {v0}: {sol.message}")
-    nodes = sol.alpha_nodes
     rows = []
     for v in np.arange(v0, v1 + 0.5 * step, step):
         sol = solver.solve(sc.with_value(V, float(v)), sol)
@@ -107,7 +106,6 @@ def prolate2(c0: float, intervals: int, v0: float = 0.690, v1: float = 0.707, st
         rows.append((float(v), e_of(sol), sol.vesicle["pressure"], sol.vesicle["reduced_area_difference"], sol))
     vs = np.array([r[0] for r in rows])
     ps = np.array([r[2] for r in rows])
-    es = np.array([r[1] for r in rows])
     i = int(np.argmax(np.sign(ps[1:]) != np.sign(ps[:-1])))
     near = {"sol": rows[i][4]}
     nodes = near["sol"].alpha_nodes
@@ -123,13 +121,12 @@ def prolate2(c0: float, intervals: int, v0: float = 0.690, v1: float = 0.707, st
     out = {"c0": c0, "intervals": intervals, "v_min": v_min, "e_min": e_of(s_min),
            "m_min": s_min.vesicle["reduced_area_difference"],
            "rows": [(r[0], r[1], r[2], r[3]) for r in rows]}
-    # de/dv = -p / 3 (module docstring): central differences of e on the rows, at their midpoints
-    fd = np.diff(es) / np.diff(vs)
-    mid_p = 0.5 * (ps[1:] + ps[:-1])
-    out["dedv_check"] = float(np.max(np.abs(fd + mid_p / 3.0)) / max(np.max(np.abs(fd)), 1e-300))
-    h = 1e-4
-    fd_min = (e_of(at(v_min + h)) - e_of(at(v_min - h))) / (2 * h)
-    out["dedv_at_min"] = fd_min
+    # de/dv = -p / 3 (module docstring): central differences of e on fixed nodes, Richardson-
+    # extrapolated (e''' ~ 1e4 here: a plain difference at h = 1e-4 is off by ~2e-5)
+    def slope(v, h=1e-4):
+        d = lambda h: (e_of(at(v + h)) - e_of(at(v - h))) / (2 * h)
+        return (4 * d(h) - d(2 * h)) / 3
+    out["dedv_check"] = [(v, slope(v), -at(v).vesicle["pressure"] / 3) for v in (0.695, v_min, 0.703)]
     if cpear:
         a, rs = [], [r for r in rows if r[0] >= cpear_from - 1e-12]     # (dense: only near it)
         for r in rs:
@@ -148,17 +145,18 @@ def prolate2(c0: float, intervals: int, v0: float = 0.690, v1: float = 0.707, st
 
 
 def table(res: dict) -> str:
-    lines = ["| quantity | SBL (v, e) | mesh | casmem v | casmem e | m |", "|---|---|---|---|---|---|"]
+    pair = lambda t: f"{t[0]:g}, {t[1]:g}"
+    lines = ["| quantity | SBL (v, e), as read | intervals | casmem v | casmem e | m | seconds |",
+             "|---|---|---|---|---|---|---|"]
     for r in res["mpro"]:
-        key = f"M^pro {r['c0']:g}"
-        lines.append(f"| fold of prolate-1 (M^pro), c0 = {r['c0']:g} | {SBL[key]} | {r['intervals']} | "
-                     f"{r['v']:.6f} | {r['e']:.5f} | {r['m']:.5f} |")
+        lines.append(f"| fold of prolate-1 (M^pro), c0 = {r['c0']:g} | {pair(SBL['M^pro ' + format(r['c0'], 'g')])} | "
+                     f"{r['intervals']} | {r['v']:.9f} | {r['e']:.7f} | {r['m']:.6f} | {r['seconds']:.0f} |")
     for r in res.get("prolate2", []):
-        lines.append(f"| prolate-2 minimum of e, c0 = {r['c0']:g} | {SBL['prolate-2 minimum 2.4']} | {r['intervals']} | "
-                     f"{r['v_min']:.6f} | {r['e_min']:.5f} | {r['m_min']:.5f} |")
+        lines.append(f"| prolate-2 minimum of e (p = 0), c0 = {r['c0']:g} | {pair(SBL['prolate-2 minimum 2.4'])} | "
+                     f"{r['intervals']} | {r['v_min']:.9f} | {r['e_min']:.7f} | {r['m_min']:.6f} | {r['seconds']:.0f} |")
         if "cpear" in r:
-            lines.append(f"| C^pear on prolate-2, c0 = {r['c0']:g} | (0.705, 0.041); docs: {SBL['C^pear 2.4 (docs, walked)']} | "
-                         f"{r['intervals']} | {r['cpear']['v']:.6f} | {r['cpear']['e']:.5f} | - |")
+            lines.append(f"| C^pear on prolate-2, c0 = {r['c0']:g} | 0.705, 0.041 | {r['intervals']} | "
+                         f"{r['cpear']['v']:.7f} | {r['cpear']['e']:.6f} | - | (in the row above) |")
     return "\n".join(lines) + "\n"
 
 
@@ -167,20 +165,17 @@ def figure(res: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6, 4.2))
-    for r in res["mpro"]:
-        if r["c0"] != 2.4:
-            continue
-        rows = r["rows"]
+    mpro = [r for r in res["mpro"] if r["c0"] == 2.4][:1]          # (the meshes agree: one drawn)
+    names = {"stable": "prolate-1 held symmetric (the traced rows)", "unstable": "past M^pro (unstable at fixed v)"}
+    for r in mpro:
         for br, style in (("stable", "-"), ("unstable", "--")):
-            pts = [(v, e) for v, e, m, b in rows if b == br]
+            pts = [(v, e) for v, e, m, b in r["rows"] if b == br]
             if pts:
-                ax.plot(*zip(*pts), style, color="C0", lw=1.2,
-                        label=f"prolate-1 held symmetric, {br} ({r['intervals']} int.)" if br == "stable" else
-                        f"past M^pro, {br}")
-        ax.plot(r["v"], r["e"], "o", color="C0")
-    for r in res.get("prolate2", []):
-        ax.plot([x[0] for x in r["rows"]], [x[1] for x in r["rows"]], "-", color="C1", label="prolate-2 (symmetric)")
-        ax.plot(r["v_min"], r["e_min"], "o", color="C1")
+                ax.plot(*zip(*pts), style, color="C0", lw=1.2, label=names[br])
+        ax.plot(r["v"], r["e"], "o", color="C0", label=f"M^pro ({r['intervals']} intervals)")
+    for r in res.get("prolate2", [])[:1]:
+        ax.plot([x[0] for x in r["rows"]], [x[1] for x in r["rows"]], "-", color="C1", label="prolate-2 held symmetric")
+        ax.plot(r["v_min"], r["e_min"], "o", color="C1", label="its minimum (p = 0)")
         if "cpear" in r:
             ax.plot(r["cpear"]["v"], r["cpear"]["e"], "s", color="C2", label="C^pear on prolate-2")
     ax.plot(0.71489, 0.0833, "^", color="C3", label="C1^pear (docs)")
@@ -201,13 +196,20 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--meshes", type=int, nargs="*", default=[120, 240])
     ap.add_argument("--c0", type=float, nargs="*", default=[2.4, 3.0])
-    ap.add_argument("--p2-meshes", type=int, nargs="*", default=[120])
+    ap.add_argument("--p2-meshes", type=int, nargs="*", default=[120, 240])
     ap.add_argument("--no-cpear", action="store_true")
     ap.add_argument("--out", default="results/vesicle_mpro")
+    ap.add_argument("--replot", action="store_true", help="only the table and figure from DIR/mpro.json")
     a = ap.parse_args()
     t0 = time.perf_counter()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.replot:
+        res = json.loads((out / "mpro.json").read_text())
+        (out / "mpro.md").write_text(table(res))
+        figure(res, out / "mpro.png")
+        print(table(res))
+        return
     res = {"mpro": [], "prolate2": []}
     for c0 in a.c0:
         for n in a.meshes if a.meshes else ():
@@ -215,7 +217,7 @@ def main():
             res["mpro"].append(r)
             print(json.dumps({k: v for k, v in r.items() if k != "rows"}), flush=True)
     for n in a.p2_meshes:
-        r = prolate2(2.4, n, cpear=not a.no_cpear)
+        r = prolate2(2.4, n, cpear=not a.no_cpear and n == a.p2_meshes[0])     # (dense: the first mesh)
         res["prolate2"].append(r)
         print(json.dumps({k: v for k, v in r.items() if k not in ("rows", "antisymmetric_softest")}), flush=True)
     res["seconds"] = time.perf_counter() - t0
