@@ -1,7 +1,9 @@
 # Prolate-1 at c0 = 2 C R0 = 2.4 (Seifert, Berndl & Lipowsky 1991, Fig. 11) held up-down symmetric
 # (vesicle.symmetric), traced (scan.method: trace, the area difference held) from v = 0.75 down
 # past C1^pear (v = 0.7149, where the free prolate-1 becomes a saddle to the pear), through its
-# fold in v (M^pro) and back up prolate-2 (docs/vesicles.md, "Prolate-1 through M^pro").
+# fold in v (M^pro: v = 0.704489, e = 0.06714; SBL 0.705, 0.068) and up the unstable branch beyond
+# it to a closing waist near v = 1/sqrt 2, where the trace stalls (docs/vesicles.md, "Prolate-1
+# through M^pro"). ~20 s.
 name: vesicle, c0 = 2.4, prolate-1 held symmetric through M^pro
 geometry: vesicle
 vesicle: {area: 125663.706, reduced_volume: 0.75, start_shape: prolate, symmetric: true}
