@@ -10,7 +10,10 @@ Figs. 11 (c0 = 2.4) and 13 (c0 = 3).
   the root of the pressure multiplier p (de/dv = -p / 3: e = E* / 2 and the volume row is
   V - 2 v / 3 in units of 2 pi R0^3), checked by central differences of e on the rows; C^pear on
   it, where the free problem's softest antisymmetric mode (vesicle_stability.softest_modes on
-  the symmetric solution, the symmetry rows dropped) crosses zero, by Brent.
+  the symmetric solution as a point of the free problem, vesicle_stability.as_free) crosses
+  zero, by Brent.
+- fold_check (c0 = 2.4): the fold again from the symmetric free problem walked down in v, with
+  nothing held (the minimum of a cubic v(m), the KKT matrix's eigenvalue nearest zero).
 Writes DIR/mpro.json, DIR/mpro.md (the table) and DIR/mpro.png (e(v)).
 """
 from __future__ import annotations
@@ -20,7 +23,6 @@ import json
 import math
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,8 +32,7 @@ import numpy as np  # noqa: E402
 
 import casmem  # noqa: E402
 from casmem.solvers.scene_solver import SceneSolver  # noqa: E402
-from casmem.solvers.vesicle_stability import softest_modes  # noqa: E402
-from casmem.transcription.nlp import problem_for  # noqa: E402
+from casmem.solvers.vesicle_stability import as_free, softest_modes  # noqa: E402
 
 R0 = 100.0
 KAPPA = 160.0                  # SBL's kappa = k / 2 (k = 320 pN nm, the membrane's default)
@@ -69,6 +70,37 @@ def m_pro(c0: float, intervals: int) -> dict:
             "seconds": time.perf_counter() - t0}
 
 
+def fold_check(c0: float, intervals: int, v_fold: float, v0: float = 0.712) -> dict:
+    """An independent check of the traced fold: the symmetric free problem (no area difference
+    held) walked down in v by the scene solver (re-meshed each step) to 2e-5 above `v_fold`, a
+    cubic v(m) through the last four points and its minimum, and the KKT matrix's eigenvalue
+    nearest zero there (critical_mode: its symmetry, and the m where the secant of the last two
+    crosses zero)."""
+    from casmem.solvers.vesicle_stability import critical_mode
+    t0 = time.perf_counter()
+    sc = symmetric_scene(v0, c0, intervals)
+    solver = SceneSolver(sc)
+    sol = solver.solve(sc)
+    if not sol.converged:
+        raise RuntimeError(f"c0 = {c0}: prolate-1 at v = {v0}: {sol.message}")
+    pts = []
+    for v in np.r_[np.linspace(v0, v_fold + 2e-3, 6), v_fold + np.array([1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5])]:
+        sol = solver.solve(sc.with_value(V, float(v)), sol)
+        if not sol.converged:
+            raise RuntimeError(f"c0 = {c0}: v = {v}: {sol.message}")
+        mode = critical_mode(sol)
+        pts.append((float(v), sol.vesicle["reduced_area_difference"], mode.eigenvalue, mode.antisymmetry))
+    v, m, lam, anti = (np.array(c) for c in zip(*pts[-4:]))
+    c = np.polyfit(m, v, 3)
+    r = np.roots(np.polyder(c))
+    r = r[np.isreal(r)].real
+    m_min = float(r[np.argmin(abs(r - m[-1]))]) if r.size else math.nan
+    m_lam = float(m[-1] - lam[-1] * (m[-1] - m[-2]) / (lam[-1] - lam[-2]))
+    return {"c0": c0, "intervals": intervals, "points": pts, "m_min": m_min, "v_min": float(np.polyval(c, m_min)),
+            "m_eigenvalue_root": m_lam, "v_eigenvalue_root": float(np.polyval(c, m_lam)),
+            "max_antisymmetry": float(anti.max()), "seconds": time.perf_counter() - t0}
+
+
 def symmetric_scene(v: float, c0: float, intervals: int, symmetric: bool = True):
     return casmem.scene({"geometry": "vesicle",
                          "vesicle": {"area": 4 * math.pi * R0 ** 2, "reduced_volume": v, "start_shape": "prolate",
@@ -77,15 +109,8 @@ def symmetric_scene(v: float, c0: float, intervals: int, symmetric: bool = True)
                          "mesh": {"intervals": intervals}, "solver": {"error_every": 0}})
 
 
-def free_of(sol):
-    """sol (symmetric) as a solution of the free problem: the same variables and multipliers,
-    the symmetry rows (the last group, their multipliers ~0) dropped."""
-    st = replace(sol.structure, symmetric=False)
-    return replace(sol, structure=st, lam_g=sol.lam_g[:problem_for(st).n_constraints])
-
-
 def antisymmetric_softest(sol) -> float:
-    return float(softest_modes(free_of(sol), k=1)["antisymmetric"][0])
+    return float(softest_modes(as_free(sol), k=1)["antisymmetric"][0])
 
 
 def prolate2(c0: float, intervals: int, v0: float = 0.690, v1: float = 0.707, step: float = 0.001,
@@ -216,6 +241,10 @@ def main():
             r = m_pro(c0, n)
             res["mpro"].append(r)
             print(json.dumps({k: v for k, v in r.items() if k != "rows"}), flush=True)
+    res["fold_check"] = []
+    for r in [r for r in res["mpro"] if r["c0"] == 2.4]:
+        res["fold_check"].append(fold_check(2.4, r["intervals"], r["v"]))
+        print(json.dumps({k: v for k, v in res["fold_check"][-1].items() if k != "points"}), flush=True)
     for n in a.p2_meshes:
         r = prolate2(2.4, n, cpear=not a.no_cpear and n == a.p2_meshes[0])     # (dense: the first mesh)
         res["prolate2"].append(r)

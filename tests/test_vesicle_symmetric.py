@@ -16,7 +16,7 @@ import casmem
 from casmem.solvers.scene_solver import SceneSolver
 from casmem.solvers.stability import kkt_det_sign
 from casmem.solvers.vesicle import SADDLE_MESSAGE
-from casmem.solvers.vesicle_stability import softest_modes
+from casmem.solvers.vesicle_stability import as_free, critical_mode, softest_modes
 from casmem.transcription.kkt import kkt_matrix
 from casmem.transcription.nlp import problem_for
 from casmem.transcription.structure import structure_of
@@ -38,13 +38,6 @@ def solved(sc, warm=None):
     sol = SceneSolver(sc).solve(sc, warm)
     assert sol.converged, sol.message
     return sol
-
-
-def free_of(sol):
-    """The symmetric solution as a point of the free problem (the symmetry rows dropped: they
-    are the last constraint group)."""
-    st = replace(sol.structure, symmetric=False)
-    return replace(sol, structure=st, lam_g=sol.lam_g[:problem_for(st).n_constraints])
 
 
 def inertia(sol):
@@ -74,7 +67,7 @@ def test_symmetric_false_adds_nothing():
     free, sym = problem_for(st), problem_for(replace(st, symmetric=True))
     assert "symmetry" not in free.constraint_slices
     assert sym.n_variables == free.n_variables
-    assert sym.n_constraints == free.n_constraints + 24 // 2 * st.degree - 1
+    assert sym.n_constraints == free.n_constraints + 24 // 2 * st.degree - 1     # (no x row at the match)
     assert list(sym.constraint_slices)[:-1] == list(free.constraint_slices)
 
 
@@ -98,17 +91,20 @@ def test_below_c1_pear_prolate_1_is_a_constrained_minimizer_with_one_pear_mode()
     """c0 = 2.4, v = 0.712 (below C1^pear): prolate-1 held symmetric solves, and its KKT matrix
     has a strict minimizer's inertia (n positive, m negative eigenvalues, dense); the free solver
     warm-started from it stays on it (the symmetric iterate has no asymmetric gradient) and
-    refuses it as a saddle; the free problem's KKT matrix there has exactly one unstable mode
+    refuses it as a saddle (its KKT matrix's eigenvalue nearest zero is a symmetric mode's and
+    not tiny: the symmetry rows leave no near-singular antisymmetric direction); the free problem's KKT matrix there has exactly one unstable mode
     (n - 1 positive, m + 1 negative), and its softest modes say which: the antisymmetric one is
     negative and the symmetric one positive (prolate-1's pear-unstable part, not another
     branch). 48 intervals."""
     sym = solved(scene(0.712, 2.4, 48))
     pos, neg, n, m = inertia(sym)
     assert (pos, neg) == (n, m)
+    mode = critical_mode(sym)          # well-conditioned: its softest mode is a symmetric one, not ~0
+    assert mode.stable and mode.antisymmetry < 1e-8 and abs(mode.eigenvalue) > 1e-5
     free_sc = scene(0.712, 2.4, 48, symmetric=False)
     refused = SceneSolver(free_sc).solve(free_sc, sym)
     assert not refused.converged and refused.message.startswith(SADDLE_MESSAGE)
-    f = free_of(sym)
+    f = as_free(sym)
     pos, neg, n, m = inertia(f)
     assert (pos, neg) == (n - 1, m + 1)
     K, _ = kkt_matrix(problem_for(f.structure), f.w, f.lam_g, f.p)

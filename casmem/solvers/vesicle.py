@@ -201,8 +201,8 @@ def vesicle_checked(scene: Scene, sol: Solution) -> Solution:
         return replace(sol, status="failed", message=(
             SADDLE_MESSAGE + " (sign det of the KKT matrix: an odd number of unstable modes): the "
             "branch followed has lost its stability here (an up-down symmetric shape where a pear or a "
-            "stomatocyte branches off, or past a fold); start from another vesicle.start_shape, or trace "
-            "(scan.method: trace)"))
+            "stomatocyte branches off, or past a fold); start from another vesicle.start_shape, trace "
+            "(scan.method: trace), or hold an up-down symmetric branch symmetric (vesicle.symmetric: true)"))
     neck = sol.neck_radius()
     R0 = scene.dimensionless().R0
     if neck is None or neck * R0 >= NECK_CLOSED_NM:

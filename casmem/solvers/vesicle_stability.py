@@ -181,3 +181,23 @@ def _located(solver, scene: Scene, key: str, stable, unstable_value: float, xtol
         f(root)
         t, sol, mode = done[-1]
     return root, sol, mode, len(done) - 1
+
+
+def as_free(sol: Solution) -> Solution:
+    """A vesicle solution held symmetric (vesicle.symmetric) as a point of the free problem: the
+    same variables, each constraint group's multipliers copied, the match's x row (absent when
+    symmetric) with multiplier zero (its value at a symmetric equilibrium: the row is odd under
+    the reflection), the symmetry rows dropped. For the free problem's stability there (its
+    inertia, softest_modes: the antisymmetric modes the symmetric problem excludes)."""
+    from dataclasses import replace
+    st = replace(sol.structure, symmetric=False)
+    sym, free = problem_for(sol.structure), problem_for(st)
+    lam = np.zeros(free.n_constraints)
+    for name, sl in free.constraint_slices.items():
+        if name == "match":
+            for k, row in enumerate(free.match_rows):
+                if row in sym.match_rows:
+                    lam[sl.start + k] = sol.lam_g[sym.constraint_slices["match"].start + sym.match_rows.index(row)]
+        else:
+            lam[sl] = sol.lam_g[sym.constraint_slices[name]]
+    return replace(sol, structure=st, lam_g=lam)

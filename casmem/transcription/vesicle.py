@@ -24,8 +24,9 @@ collocation_x, collocation_y, area (as the patch's), match (2), volume (V - V0 =
 in units of 2 pi R0^3), [area_difference: int h dalpha - 2 m = 0, the bilayer coupling],
 [load: a held displacement G - t = 0: the pole distance -(y_N0 + y_S0), or the reduced area
 difference m = int h dalpha / 2 (the tracer's handle, casmem.solvers.core.held)], [symmetry:
-psi_N = psi_S at every Radau point but the matching node, interval i of each half from its own
-pole, on mirrored nodes: vesicle.symmetric, which excludes the up-down antisymmetric modes]. The cost is the
+psi_N = psi_S at every Radau point, interval i of each half from its own pole, on mirrored nodes,
+the match's x row then dropped: vesicle.symmetric, which excludes the up-down antisymmetric
+modes]. The cost is the
 interval model's terms (casmem.model.energy.REGISTRY: k (h - c)^2, [the Gaussian modulus's step
 under the coat, (kbar_coat - kbar_bare) int S K dalpha], [the coat edge's line tension tau~ x at
 its node, picked by the same selector parameter as on the patch]); a vesicle has no edge, and
@@ -162,11 +163,14 @@ class VesicleProblem:
     def _constraints(self, f, measures):
         F, X, PSI = f["fields"], f["X"], f["PSI"]
         m, N, d = self.m, self.structure.intervals, self.structure.degree
+        # held symmetric, x_N = x_S at the matching node follows from the symmetry rows (`_symmetry_rows`)
+        self.match_rows = ("psi",) if self.structure.symmetric else ("x", "psi")
         blocks = [
             ("collocation_x", ca.vec(ca.mtimes(f["Xf"], f["Dm"]) - F.dsm * ca.cos(F.psi))),
             ("collocation_y", ca.vec(ca.mtimes(f["Yf"], f["Dm"]) - F.dsm * ca.sin(F.psi))),
             ("area", self.model.area_residual(F.x, f["DS"], f["a_start"], f["a_end"])),
-            ("match", ca.vertcat(X[m - 1, d - 1] - X[N - 1, d - 1], PSI[m - 1, d - 1] + PSI[N - 1, d - 1] - math.pi)),
+            ("match", ca.vertcat(*[{"x": X[m - 1, d - 1] - X[N - 1, d - 1],
+                                    "psi": PSI[m - 1, d - 1] + PSI[N - 1, d - 1] - math.pi}[k] for k in self.match_rows])),
             ("volume", measures["volume"] - self.symbol("volume_target")),
         ]
         if self.structure.area_difference:
@@ -183,19 +187,21 @@ class VesicleProblem:
 
     def _symmetry_rows(self, PSI):
         """psi of half N's interval i minus psi of half S's interval i (each counted from its own
-        pole, so a mirror image has equal values) at every Radau point but the matching node:
-        vesicle.symmetric. psi alone: given it, each half's collocation and area rows fix its x, y,
-        ds and pole height (on mirrored nodes, `mirrored_nodes`), so pairing those too would
-        repeat rows and make the KKT matrix singular; at the matching node the match rows
-        (x_N = x_S, psi_N + psi_S = pi) already pair it. A symmetric stationary point of the free
-        problem is one of this one with the same multipliers and these rows' zero (and the
-        converse: the principle of symmetric criticality), so the tension, the pressure and the
-        transfer are the free problem's."""
+        pole, so a mirror image has equal values) at every Radau point: vesicle.symmetric. psi
+        alone: given it, each half's collocation and area rows fix its x, y, ds and pole height
+        (on mirrored nodes, `mirrored_nodes`), so pairing those too would repeat rows (a singular
+        KKT matrix), and so would the match's x_N = x_S, which the symmetric problem drops
+        (`match_rows`; psi_N + psi_S = pi stays: psi = pi / 2 there). (Keeping x_N = x_S and
+        leaving the matching node's psi unpaired instead is nearly singular: the x row pins the
+        last antisymmetric direction only through the last Radau weight, a KKT eigenvalue of
+        ~1e-10 on 120 intervals.) A symmetric stationary point of the free problem is one of this
+        one with the same multipliers and these rows' zero (symmetric criticality; the dropped x
+        row's multiplier is zero there: the row is odd under the reflection), so the tension, the
+        pressure and the transfer are the free problem's."""
         m, N, d = self.m, self.structure.intervals, self.structure.degree
         if m != N - m:
             raise ValueError(f"vesicle.symmetric needs an even number of intervals, got {N}")
-        rows = [PSI[i, j] - PSI[m + i, j] for j in range(d) for i in range(m) if (i, j) != (m - 1, d - 1)]
-        return ca.vertcat(*rows)
+        return ca.vertcat(*[PSI[i, j] - PSI[m + i, j] for j in range(d) for i in range(m)])
 
     def _bounds(self):
         """ds >= 0; Y = 0 at the matching node in both halves (the heights' gauge)."""
@@ -383,9 +389,12 @@ class VesicleProblem:
         t_lab = np.interp(mid, mid_old, sol.tension)
         lam_g[cs["area"]] = np.concatenate([t_lab[:m], t_lab[m:][::-1]])
         ocs = old.constraint_slices
-        for name in ("match", "volume", "area_difference", "load"):
+        for name in ("volume", "area_difference", "load"):
             if name in cs and name in ocs:
                 lam_g[cs[name]] = sol.lam_g[ocs[name]]
+        for k, row in enumerate(self.match_rows):          # (a symmetric problem has no x row)
+            if row in old.match_rows:
+                lam_g[cs["match"].start + k] = sol.lam_g[ocs["match"].start + old.match_rows.index(row)]
         lam_x[self.fixed_y] = sol.lam_x[old.fixed_y]
         return w, lam_g, lam_x
 
