@@ -70,7 +70,7 @@ def m_pro(c0: float, intervals: int) -> dict:
             "seconds": time.perf_counter() - t0}
 
 
-def fold_check(c0: float, intervals: int, v_fold: float, v0: float = 0.712) -> dict:
+def fold_check(c0: float, intervals: int, v_fold: float, v0: float = 0.75) -> dict:
     """An independent check of the traced fold: the symmetric free problem (no area difference
     held) walked down in v by the scene solver (re-meshed each step) to 2e-5 above `v_fold`, a
     cubic v(m) through the last four points and its minimum, and the KKT matrix's eigenvalue
@@ -84,7 +84,7 @@ def fold_check(c0: float, intervals: int, v_fold: float, v0: float = 0.712) -> d
     if not sol.converged:
         raise RuntimeError(f"c0 = {c0}: prolate-1 at v = {v0}: {sol.message}")
     pts = []
-    for v in np.r_[np.linspace(v0, v_fold + 2e-3, 6), v_fold + np.array([1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5])]:
+    for v in np.r_[np.linspace(v0, v_fold + 2e-3, 25), v_fold + np.array([1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5])]:
         sol = solver.solve(sc.with_value(V, float(v)), sol)
         if not sol.converged:
             raise RuntimeError(f"c0 = {c0}: v = {v}: {sol.message}")
