@@ -166,3 +166,18 @@ def test_the_trace_through_m_pro_on_two_meshes():
     (v1, e1), (v2, e2) = out
     assert abs(v1 - v2) < 1e-6 and abs(e1 - e2) < 1e-5
     assert abs(v2 - 0.705) < 0.005 and abs(e2 - 0.068) < 0.003
+
+
+def test_the_error_control_keeps_the_symmetry():
+    """mesh.intervals null at solver.accuracy 1e-8 (prolate-1 below C1^pear, v = 0.712): the
+    control moves the mesh (measured: 120 -> 192 intervals, estimate 1.4e-9) along its ladder of
+    even sizes, every mesh mirrored, and the row meets the tolerance. ~3 s."""
+    sc = scene(0.712, 2.4, 120)
+    cfg = dict(sc.cfg, mesh=dict(sc.cfg["mesh"], intervals=None), solver={"accuracy": 1e-8})
+    r = casmem.solve(cfg)
+    assert r.success, r.message
+    sol, row = r.solution, r.row()
+    assert sol.structure.symmetric and sol.structure.intervals % 2 == 0
+    a = sol.alpha_nodes
+    assert np.max(np.abs(a + a[::-1] - a[-1])) < 1e-14
+    assert row["error_estimate"] <= 1e-8 and "inaccurate" not in row["flag"]
