@@ -3,7 +3,8 @@
 # past C1^pear (v = 0.7149, where the free prolate-1 becomes a saddle to the pear), through its
 # fold in v (M^pro: v = 0.704489, e = 0.06714; SBL 0.705, 0.068) and up the unstable branch beyond
 # it to a closing waist near v = 1/sqrt 2, where the trace stalls (docs/vesicles.md, "Prolate-1
-# through M^pro"). ~20 s.
+# through M^pro"). ~20 s. Prolate-2 (the symmetric dumbbell below M^pro, up to the two-sphere
+# limit): --set scan.start=0.69 --set scan.stop=0.75.
 name: vesicle, c0 = 2.4, prolate-1 held symmetric through M^pro
 geometry: vesicle
 vesicle: {area: 125663.706, reduced_volume: 0.75, start_shape: prolate, symmetric: true}
