@@ -181,3 +181,21 @@ def test_the_error_control_keeps_the_symmetry():
     a = sol.alpha_nodes
     assert np.max(np.abs(a + a[::-1] - a[-1])) < 1e-14
     assert row["error_estimate"] <= 1e-8 and "inaccurate" not in row["flag"]
+
+
+@pytest.mark.slow
+def test_the_m_pro_line_in_c0_meets_the_fold_traced_at_c0_3():
+    """M^pro as a fold line (casmem.fold_curve in membrane.spontaneous_curvature, seeded by the
+    config's trace at c0 = 2.4) followed to c0 = 3 ends where a separate trace at c0 = 3 finds its
+    fold (1e-7 in v and e; measured 1.2e-11 and 9e-11), and v rises along it toward 1/sqrt 2 (the symmetric
+    limit shape's v) while staying below it. ~60 s."""
+    c = casmem.fold_curve(CONFIG, parameter="membrane.spontaneous_curvature", stop=0.015)
+    assert c.status == "ok"
+    end = max(c.points, key=lambda p: p.spontaneous_curvature_per_nm)
+    assert end.reduced_spontaneous_curvature == pytest.approx(3.0, abs=1e-8)
+    run = casmem.scan(CONFIG, set={"membrane.spontaneous_curvature": 0.015, "scan.start": 0.75, "scan.stop": 0.70})
+    f = [x.as_dict() for x in run.folds if x.as_dict().get("turn") == "minimum"][0]
+    e = f["energy_total_kBT"] * 4.114 / (8 * math.pi * 160.0)
+    assert abs(end.reduced_volume - f["value"]) < 1e-7 and abs(end.energy_reduced - e) < 1e-7
+    vs = [p.reduced_volume for p in sorted(c.points, key=lambda p: p.spontaneous_curvature_per_nm)]
+    assert all(b > a for a, b in zip(vs, vs[1:])) and vs[-1] < 1 / math.sqrt(2)
