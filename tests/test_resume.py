@@ -426,3 +426,25 @@ def test_step_records_hold_only_what_resume_needs(reference):
         assert set(z.files) == {"w", "lam_g", "lam_x", "p", "solution", "record", "scan_value"}
         raw = sum(z[k].nbytes for k in z.files)
     assert p.stat().st_size < raw + 4096      # the arrays and the JSON, nothing else
+
+
+def test_folders_written_before_a_later_key_still_resume_and_keep_their_hash():
+    """A key added after folders were written (casmem.model.config.LATER_KEYS: vesicle.symmetric,
+    sweep.branches) at its default is no difference: a run folder's config from before it (the
+    key absent) resumes, and a sweep case's hash is the one it had (the key left out)."""
+    import copy
+    from casmem.io.records import config_differences
+    from casmem.model import config as cfgmod
+    from casmem.sweeps.plan import config_hash
+    now = cfgmod.resolve({"name": "x"})
+    before = copy.deepcopy(now)
+    del before["vesicle"]["symmetric"], before["sweep"]["branches"]
+    assert config_differences(before, now) == []
+    assert config_hash(now) == config_hash(before)
+    ves = cfgmod.resolve({"name": "x", "geometry": "vesicle"})
+    old = copy.deepcopy(ves)
+    del old["vesicle"]["symmetric"]
+    held = cfgmod.resolve({"name": "x", "geometry": "vesicle", "vesicle": {"symmetric": True}})
+    assert config_differences(old, ves) == [] and config_hash(old) == config_hash(ves)
+    assert config_differences(old, held) == ["vesicle.symmetric: '(absent)' in the run, True now"]
+    assert config_hash(held) != config_hash(old)            # away from its default it is a new config

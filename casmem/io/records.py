@@ -70,7 +70,7 @@ def read_checkpoint(path: Path) -> Optional[dict]:
 
 def config_differences(old: dict, new: dict, ignore=("output.dir",)) -> list:
     """'key: old -> new' for every resolved key that differs (where results go excepted)."""
-    fo, fn = cfgmod.flatten(old or {}), cfgmod.flatten(new)
+    fo, fn = cfgmod.flatten(cfgmod.identity(old or {})), cfgmod.flatten(cfgmod.identity(new))
     missing = "(absent)"
     return [f"{k}: {fo.get(k, missing)!r} in the run, {fn.get(k, missing)!r} now"
             for k in sorted(set(fo) | set(fn))

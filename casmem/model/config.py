@@ -200,6 +200,25 @@ def _is_group(key: str) -> bool:
     return key not in SCHEMA and any(k.startswith(key + ".") for k in SCHEMA)
 
 
+# keys added after run and sweep folders were first written (2026-12-22): left out of a config's
+# identity while at their default (which keeps the behaviour of before), so a folder written
+# before them still resumes and a sweep's finished cases keep their hash (identity)
+LATER_KEYS = ("vesicle.symmetric", "sweep.branches")
+
+
+def identity(cfg: dict) -> dict:
+    """A resolved (nested) config as run and sweep folders compare it: a copy without the
+    LATER_KEYS that sit at their default (casmem.sweeps.plan.config_hash,
+    casmem.io.records.config_differences)."""
+    out = copy.deepcopy(cfg)
+    for key in LATER_KEYS:
+        sec, name = key.split(".", 1)
+        d = out.get(sec)
+        if isinstance(d, dict) and name in d and d[name] == SCHEMA[key].default:
+            del d[name]
+    return out
+
+
 def flatten(d: dict, prefix: str = "") -> dict:
     out = {}
     for k, v in d.items():

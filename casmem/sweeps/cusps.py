@@ -11,8 +11,6 @@ an exception.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import time
 import traceback
@@ -21,7 +19,7 @@ from typing import Optional
 
 from ..model import config as cfgmod
 from ..model.physics import vesiculation_number
-from .plan import axis, case_config
+from .plan import axis, case_config, config_hash
 
 # The middle of the band measured at C0 = 0.01..0.05 (0.950 < Ves < 1.612, docs/foldcurve.md).
 START_VES = 1.25
@@ -75,9 +73,7 @@ def plan_cusps(cfg: dict, recs: list) -> list[CuspJob]:
             continue
         t, why = start_tension(cfg, c0, recs)
         cc = case_config(cfg, t, c0, {"mesh.intervals": fold_curve_intervals(cfg, c0)})
-        h = hashlib.sha256(json.dumps({k: v for k, v in cc.items() if k not in ("name", "output", "sweep")},
-                                      sort_keys=True).encode()).hexdigest()[:16]
-        jobs.append(CuspJob(c0, t, why, cc, h))
+        jobs.append(CuspJob(c0, t, why, cc, config_hash(cc)))     # (a case's hash: the same config, the same job)
     return jobs
 
 

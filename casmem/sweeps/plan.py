@@ -43,7 +43,7 @@ def case_name(tension: float, c0: float) -> str:
 
 
 def config_hash(cfg: dict) -> str:
-    c = {k: v for k, v in cfg.items() if k not in ("name", "output", "sweep")}
+    c = {k: v for k, v in cfgmod.identity(cfg).items() if k not in ("name", "output", "sweep")}
     return hashlib.sha256(json.dumps(c, sort_keys=True).encode()).hexdigest()[:16]
 
 
