@@ -20,7 +20,9 @@ published numbers (docs/vesicles.md).
    in c0 from the c0 = 0 one; the sweep's own D^sto, from nested spheres, is reported as a check);
    the limit lines L^pear and L^sto of the two-sphere limit shapes (casmem.verify.closed_forms).
    M^pear is drawn as a line: the c0 = 2.4 pear's fold continued in c0 up to the largest c0 of
-   PEARS (casmem.fold_curve, scripts/vesicle_fold_line.py; OUT/mpear_line.json).
+   PEARS (casmem.fold_curve, scripts/vesicle_fold_line.py; OUT/mpear_line.json); M^pro likewise:
+   prolate-1's fold held up-down symmetric (configs/vesicle-prolate-symmetric.yaml) continued in
+   c0 from 2.4 down to 2.1 and up to 3.3 (OUT/mpro_line.json).
 
 Crossings are the roots of the difference of the two branches' energies, each a cubic spline
 through its rows (steps of 0.01 in v; the spline's error is ~1e-7 in e), on the part of each run
@@ -36,6 +38,7 @@ import argparse
 import csv
 import math
 import sys
+import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -75,7 +78,8 @@ PUBLISHED = [
 
 # the PUBLISHED points that lie on a line of the (v, c0) diagram: {line: [(c0, v)]}
 PUBLISHED_LINES = {"D^pro/obl": [(0.0, 0.65)], "D^obl/sto": [(0.0, 0.59)], "D^pear": [(2.4, 0.749), (3.0, 0.823)],
-                   "M^pear": [(2.4, 0.800), (3.0, 0.890)], "C1^pear": [(2.4, 0.718), (3.0, 0.750)]}
+                   "M^pear": [(2.4, 0.800), (3.0, 0.890)], "C1^pear": [(2.4, 0.718), (3.0, 0.750)],
+                   "M^pro": [(2.4, 0.705), (3.0, 0.707)]}
 # casmem's name of each PUBLISHED landmark (those not listed have none: M^pro, prolate-1's fold,
 # lies on its unstable part, which the saddle test refuses; prolate-2 and C^pear are not traced)
 OURS_OF = {"prolate/oblate (quoted)": "prolate/oblate", "oblate/stomatocyte (quoted)": "oblate/stomatocyte",
@@ -132,6 +136,28 @@ def mpear_line(out, quick):
                                   log=lambda s: print("  " + s, flush=True))
     print(f"  M^pear line: {d['status']}, {len(d['points'])} points, {d['seconds']:.0f} s", flush=True)
     return [(p["c0"], p["v"]) for p in d["points"]]
+
+
+MPRO_ENDS = (2.1, 3.3)     # the M^pro line drawn: from the c0 = 2.4 seed down to 2.1 (below it turns) and up
+
+
+def mpro_line(out, quick):
+    """M^pro as a fold line (casmem.fold_curve on configs/vesicle-prolate-symmetric.yaml, prolate-1
+    held up-down symmetric, seeded at c0 = 2.4; OUT/mpro_line.json, reused): down to MPRO_ENDS[0]
+    and up to MPRO_ENDS[1]; [(c0, v)] of its points."""
+    path = out / "mpro_line.json"
+    if path.exists():
+        return [tuple(q) for q in json.loads(path.read_text())["points"]]
+    cfg, pts, t0 = str(CONFIGS / "vesicle-prolate-symmetric.yaml"), set(), time.perf_counter()
+    status = []
+    for c0 in MPRO_ENDS:
+        c = casmem.fold_curve(cfg, set=dict(quick), parameter="membrane.spontaneous_curvature", stop=C_OF(c0))
+        status.append(c.status)
+        pts.update((p.reduced_spontaneous_curvature, p.reduced_volume) for p in c.points)
+    d = {"status": status, "points": sorted(pts), "seconds": time.perf_counter() - t0}
+    path.write_text(json.dumps(d, indent=1))
+    print(f"  M^pro line: {status}, {len(pts)} points, {d['seconds']:.0f} s", flush=True)
+    return d["points"]
 
 
 # ============================================================================ analysis
@@ -260,10 +286,11 @@ def diagram_figure(out, lines, closures):
     vs = np.linspace(0.3, 0.985, 200)
     ax.plot(vs, cf.limit_line(vs, "stomatocyte"), "k--", lw=1.5, label=r"$L^{sto}$ (closed form)")
     styles = {"D^pro/obl": ("tab:green", "o"), "D^obl/sto": ("tab:red", "s"), "D^pear": ("tab:purple", "^"),
-              "M^pear": ("tab:orange", "v"), "C1^pear": ("tab:brown", "D"), "oblate unstable": ("tab:pink", "s")}
+              "M^pear": ("tab:orange", "v"), "C1^pear": ("tab:brown", "D"), "oblate unstable": ("tab:pink", "s"),
+              "M^pro": ("tab:cyan", "<")}
     tex = {"D^pro/obl": r"$D^{pro/obl}$", "D^obl/sto": r"$D^{sto}$", "D^pear": r"$D^{pear}$",
            "M^pear": r"$M^{pear}$", "C1^pear": r"$C_1^{pear}$ (located)",
-           "oblate unstable": "oblate unstable (to the stomatocyte)"}
+           "oblate unstable": "oblate unstable (to the stomatocyte)", "M^pro": r"$M^{pro}$ (held symmetric)"}
     for name, pts in lines.items():
         c, m = styles.get(name, ("0.3", "."))
         if pts:
@@ -406,6 +433,9 @@ def main(argv=None):
     line = mpear_line(out, quick)
     if len(line) > 1:
         lines["M^pear"] = line
+    line = mpro_line(out, quick)
+    if len(line) > 1:
+        lines["M^pro"] = line
 
     # 3. the (v, c0) plane: sweeps of the three branches
     print("sweeps ...", flush=True)
