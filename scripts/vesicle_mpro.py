@@ -78,11 +78,7 @@ def fold_check(c0: float, intervals: int, v_fold: float, v0: float = 0.75) -> di
     crosses zero)."""
     from casmem.solvers.vesicle_stability import critical_mode
     t0 = time.perf_counter()
-    sc = symmetric_scene(v0, c0, intervals)
-    solver = SceneSolver(sc)
-    sol = solver.solve(sc)
-    if not sol.converged:
-        raise RuntimeError(f"c0 = {c0}: prolate-1 at v = {v0}: {sol.message}")
+    sc, solver, sol = started(v0, c0, intervals, "prolate-1")
     pts = []
     for v in np.r_[np.linspace(v0, v_fold + 2e-3, 25), v_fold + np.array([1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5])]:
         sol = solver.solve(sc.with_value(V, float(v)), sol)
@@ -109,6 +105,17 @@ def symmetric_scene(v: float, c0: float, intervals: int, symmetric: bool = True)
                          "mesh": {"intervals": intervals}, "solver": {"error_every": 0}})
 
 
+def started(v0: float, c0: float, intervals: int, what: str):
+    """(scene, its solver, the solution at v0) of the symmetric prolate at c0; RuntimeError if
+    the first solve fails."""
+    sc = symmetric_scene(v0, c0, intervals)
+    solver = SceneSolver(sc)
+    sol = solver.solve(sc)
+    if not sol.converged:
+        raise RuntimeError(f"c0 = {c0}: {what} at v = {v0}: {sol.message}")
+    return sc, solver, sol
+
+
 def antisymmetric_softest(sol) -> float:
     return float(softest_modes(as_free(sol), k=1)["antisymmetric"][0])
 
@@ -118,11 +125,7 @@ def prolate2(c0: float, intervals: int, v0: float = 0.690, v1: float = 0.707, st
     """prolate-2 held symmetric from v0 up to v1 (module docstring)."""
     from scipy.optimize import brentq
     t0 = time.perf_counter()
-    sc = symmetric_scene(v0, c0, intervals)
-    solver = SceneSolver(sc)
-    sol = solver.solve(sc)
-    if not sol.converged:
-        raise RuntimeError(f"prolate-2 at v = {v0}: {sol.message}")
+    sc, solver, sol = started(v0, c0, intervals, "prolate-2")
     rows = []
     for v in np.arange(v0, v1 + 0.5 * step, step):
         sol = solver.solve(sc.with_value(V, float(v)), sol)

@@ -256,19 +256,15 @@ def compute(out: Path, only=("c1", "sto"), log=print):
     """{line: [entries]} (OUT/lines.json, reused for the parts it has)."""
     path = out / "lines.json"
     have = json.loads(path.read_text()) if path.exists() else {}
-    if "c1" in only and "C1^pear" not in have:
-        have["C1^pear"] = []
-        for c0 in C1_PEAR:
-            for n in MESHES:
-                have["C1^pear"].append(c1_pear(c0, n))
-                log(f"C1^pear c0 = {c0:g}, {n} intervals: " + json.dumps(have["C1^pear"][-1]))
-        path.write_text(json.dumps(have, indent=1))
-    if "sto" in only and "D^sto" not in have:
-        have["D^sto"] = []
-        for c0 in STO_PATHS:
-            for n in STO_MESHES:
-                have["D^sto"].append(d_sto(c0, n))
-                log(f"D^sto c0 = {c0:g}, {n} intervals: " + json.dumps(have["D^sto"][-1]))
+    for part, line, cases, meshes, fn in (("c1", "C1^pear", C1_PEAR, MESHES, c1_pear),
+                                          ("sto", "D^sto", STO_PATHS, STO_MESHES, d_sto)):
+        if part not in only or line in have:
+            continue
+        have[line] = []
+        for c0 in cases:
+            for n in meshes:
+                have[line].append(fn(c0, n))
+                log(f"{line} c0 = {c0:g}, {n} intervals: " + json.dumps(have[line][-1]))
         path.write_text(json.dumps(have, indent=1))
     return have
 

@@ -194,10 +194,7 @@ def as_free(sol: Solution) -> Solution:
     sym, free = problem_for(sol.structure), problem_for(st)
     lam = np.zeros(free.n_constraints)
     for name, sl in free.constraint_slices.items():
-        if name == "match":
-            for k, row in enumerate(free.match_rows):
-                if row in sym.match_rows:
-                    lam[sl.start + k] = sol.lam_g[sym.constraint_slices["match"].start + sym.match_rows.index(row)]
-        else:
+        if name != "match":
             lam[sl] = sol.lam_g[sym.constraint_slices[name]]
+    free.copy_match(lam, sym, sol.lam_g)
     return replace(sol, structure=st, lam_g=lam)

@@ -42,8 +42,9 @@ def _has_fold(rec: Optional[dict]) -> bool:
 
 
 def job_hash(cfg: Optional[dict], stop: float) -> str:
-    c = {k: v for k, v in (cfg or {}).items() if k not in ("name", "output", "sweep")}
-    return hashlib.sha256(json.dumps({"config": c, "stop": stop}, sort_keys=True).encode()).hexdigest()[:16]
+    """The seed config's case hash (casmem.sweeps.plan.config_hash) and the stop."""
+    from .plan import config_hash
+    return hashlib.sha256(json.dumps({"config": config_hash(cfg or {}), "stop": stop}).encode()).hexdigest()[:16]
 
 
 def plan_fold_lines(cfg: dict, cases: list, recs: dict) -> list[FoldLineJob]:

@@ -392,11 +392,17 @@ class VesicleProblem:
         for name in ("volume", "area_difference", "load"):
             if name in cs and name in ocs:
                 lam_g[cs[name]] = sol.lam_g[ocs[name]]
-        for k, row in enumerate(self.match_rows):          # (a symmetric problem has no x row)
-            if row in old.match_rows:
-                lam_g[cs["match"].start + k] = sol.lam_g[ocs["match"].start + old.match_rows.index(row)]
+        self.copy_match(lam_g, old, sol.lam_g)
         lam_x[self.fixed_y] = sol.lam_x[old.fixed_y]
         return w, lam_g, lam_x
+
+    def copy_match(self, lam_g: np.ndarray, old: "VesicleProblem", old_lam_g: np.ndarray) -> None:
+        """Into lam_g, the match rows' multipliers of old's (a symmetric problem has no x row: a
+        row one of the two lacks is left as it is)."""
+        cs, ocs = self.constraint_slices["match"], old.constraint_slices["match"]
+        for k, row in enumerate(self.match_rows):
+            if row in old.match_rows:
+                lam_g[cs.start + k] = old_lam_g[ocs.start + old.match_rows.index(row)]
 
     def transfer(self, sol: Solution, nodes: np.ndarray):
         """A warm start on new nodes from a vesicle solution (any mesh size or degree)."""
